@@ -20,6 +20,8 @@ endfunction()
 filogen_add_tests(unit filogen_common unit)
 filogen_add_tests(geometry filogen_geometry unit)
 filogen_add_tests(microscope filogen_microscope unit)
+filogen_add_tests(deformation filogen_deformation unit)
+filogen_add_tests(texture filogen_texture unit)
 
 add_subdirectory(doubles)
 add_subdirectory(integration)
