@@ -1,0 +1,355 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "deformation_module/beam.h"
+
+#include <Eigen/SparseLU>
+#include <cmath>
+
+#include "common/error.h"
+#include "deformation_module/rotation.h"
+
+namespace filogen::deformation {
+namespace {
+
+/// Forward-mode dual number with 12 derivatives (the element's DoFs).
+struct Dual {
+  double v = 0.0;
+  Eigen::Matrix<double, 12, 1> d = Eigen::Matrix<double, 12, 1>::Zero();
+  Dual() = default;
+  Dual(double value) : v(value) {}  // NOLINT: constants promote implicitly
+};
+inline Dual operator+(const Dual& a, const Dual& b) { Dual r; r.v = a.v + b.v; r.d = a.d + b.d; return r; }
+inline Dual operator-(const Dual& a, const Dual& b) { Dual r; r.v = a.v - b.v; r.d = a.d - b.d; return r; }
+inline Dual operator-(const Dual& a) { Dual r; r.v = -a.v; r.d = -a.d; return r; }
+inline Dual operator*(const Dual& a, const Dual& b) { Dual r; r.v = a.v * b.v; r.d = a.d * b.v + b.d * a.v; return r; }
+inline Dual operator*(double a, const Dual& b) { Dual r; r.v = a * b.v; r.d = a * b.d; return r; }
+inline Dual operator/(const Dual& a, const Dual& b) {
+  Dual r;
+  r.v = a.v / b.v;
+  r.d = (a.d - r.v * b.d) / b.v;
+  return r;
+}
+inline Dual sqrt(const Dual& a) { Dual r; r.v = std::sqrt(a.v); r.d = a.d / (2.0 * r.v); return r; }
+inline Dual atan2(const Dual& y, const Dual& x) {
+  Dual r;
+  r.v = std::atan2(y.v, x.v);
+  r.d = (x.v * y.d - y.v * x.d) / (x.v * x.v + y.v * y.v);
+  return r;
+}
+inline double value(double a) { return a; }
+inline double value(const Dual& a) { return a.v; }
+using std::atan2;
+using std::sqrt;
+
+template <class T> using V3 = std::array<T, 3>;
+template <class T> using M3 = std::array<std::array<T, 3>, 3>;  // [row][col]
+
+template <class T> T dot(const V3<T>& a, const V3<T>& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+template <class T> V3<T> cross(const V3<T>& a, const V3<T>& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+template <class T> V3<T> scale(const V3<T>& a, const T& s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+template <class T> V3<T> col(const M3<T>& m, int c) { return {m[0][c], m[1][c], m[2][c]}; }
+
+/// log of a rotation matrix given as Aᵀ B with A's columns `a` and B = `b` (both 3×3 of T).
+template <class T> V3<T> log_relative(const M3<T>& A, const M3<T>& B) {
+  // M = Aᵀ B: M_ij = a_i · b_j with a_i, b_j the columns.
+  M3<T> M;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) M[i][j] = dot(col(A, i), col(B, j));
+  V3<T> w{0.5 * (M[2][1] - M[1][2]), 0.5 * (M[0][2] - M[2][0]), 0.5 * (M[1][0] - M[0][1])};
+  const T s2 = dot(w, w);
+  const T c = 0.5 * (M[0][0] + M[1][1] + M[2][2] - 1.0);
+  if (value(c) > 0.0 && value(s2) < 1e-4) {
+    // θ/sin θ as a series in sin²θ: asin(s)/s = 1 + s²/6 + 3s⁴/40 + 5s⁶/112 + 35s⁸/1152.
+    const T f = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0))));
+    return scale(w, f);
+  }
+  if (value(s2) < 1e-20)
+    throw Error(ExitCode::numerical, "beam element folded back on itself (relative node rotation of π)");
+  const T s = sqrt(s2);
+  const T t = atan2(s, c);
+  return scale(w, t / s);
+}
+
+template <class T> M3<T> matmul_const(const M3<T>& A, const Eigen::Matrix3d& Q) {
+  M3<T> r;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) r[i][j] = A[i][0] * Q(0, j) + A[i][1] * Q(1, j) + A[i][2] * Q(2, j);
+  return r;
+}
+
+/// Deformational coordinates from the end nodes (templated for the dual numbers).
+template <class T>
+std::array<T, 7> kinematics(const V3<T>& xa, const M3<T>& Fa, const V3<T>& xb, const M3<T>& Fb, double L0) {
+  const V3<T> chord{xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]};
+  const T l = sqrt(dot(chord, chord));
+  if (value(l) < 1e-12) throw Error(ExitCode::numerical, "beam element collapsed to zero length");
+  const V3<T> e1 = scale(chord, T(1.0) / l);
+  const V3<T> fa1 = col(Fa, 1), fb1 = col(Fb, 1);
+  const V3<T> q{0.5 * (fa1[0] + fb1[0]), 0.5 * (fa1[1] + fb1[1]), 0.5 * (fa1[2] + fb1[2])};
+  V3<T> e3 = cross(e1, q);
+  const T n3 = sqrt(dot(e3, e3));
+  if (value(n3) < 1e-9) throw Error(ExitCode::numerical, "beam element twisted or bent by 90° within itself");
+  e3 = scale(e3, T(1.0) / n3);
+  const V3<T> e2 = cross(e3, e1);
+  M3<T> E;
+  for (int i = 0; i < 3; ++i) {
+    E[i][0] = e1[i];
+    E[i][1] = e2[i];
+    E[i][2] = e3[i];
+  }
+  const V3<T> ta = log_relative(E, Fa), tb = log_relative(E, Fb);
+  return {l - L0, ta[0], ta[1], ta[2], tb[0], tb[1], tb[2]};
+}
+
+M3<double> to_m3(const Eigen::Matrix3d& R) {
+  M3<double> m;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) m[i][j] = R(i, j);
+  return m;
+}
+
+/// (I + [θ]ₓ) R with θ the dual unit directions offset..offset+2: exact to first order.
+M3<Dual> perturbed_rotation(const Eigen::Matrix3d& R, int offset) {
+  M3<Dual> m;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      m[i][j].v = R(i, j);
+      // ([θ]ₓ R)_ij = Σ_k ε_{i k l}... written out: [θ]ₓ rows: (0,−θz,θy), (θz,0,−θx), (−θy,θx,0).
+    }
+  for (int j = 0; j < 3; ++j) {
+    // row 0: −θz R1j + θy R2j
+    m[0][j].d[offset + 2] -= R(1, j);
+    m[0][j].d[offset + 1] += R(2, j);
+    // row 1: θz R0j − θx R2j
+    m[1][j].d[offset + 2] += R(0, j);
+    m[1][j].d[offset + 0] -= R(2, j);
+    // row 2: −θy R0j + θx R1j
+    m[2][j].d[offset + 1] -= R(0, j);
+    m[2][j].d[offset + 0] += R(1, j);
+  }
+  return m;
+}
+
+}  // namespace
+
+Eigen::Matrix<double, 7, 7> natural_stiffness(const BeamElement& e, const BeamMaterial& m) {
+  const double r = e.radius_um, L = e.rest_length_um;
+  const double A = M_PI * r * r, I = M_PI * r * r * r * r / 4.0, J = 2.0 * I;
+  const double E = m.young_modulus_pn_per_um2, G = m.shear_modulus();
+  const double phi = 12.0 * E * I / (m.shear_correction() * G * A * L * L);
+  const double k1 = E * I * (4.0 + phi) / (L * (1.0 + phi)), k2 = E * I * (2.0 - phi) / (L * (1.0 + phi));
+  Eigen::Matrix<double, 7, 7> K = Eigen::Matrix<double, 7, 7>::Zero();
+  K(0, 0) = E * A / L;
+  K(1, 1) = K(4, 4) = G * J / L;
+  K(1, 4) = K(4, 1) = -G * J / L;
+  for (int axis : {2, 3}) {
+    K(axis, axis) = K(axis + 3, axis + 3) = k1;
+    K(axis, axis + 3) = K(axis + 3, axis) = k2;
+  }
+  return K;
+}
+
+void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<double, 7, 1>& d,
+                        Eigen::Matrix<double, 7, 12>* G) {
+  const Eigen::Matrix3d Fa = s.rotation[e.a] * e.rest_offset_a, Fb = s.rotation[e.b] * e.rest_offset_b;
+  if (!G) {
+    const auto xa = s.position[e.a], xb = s.position[e.b];
+    const auto r = kinematics<double>({xa.x(), xa.y(), xa.z()}, to_m3(Fa), {xb.x(), xb.y(), xb.z()}, to_m3(Fb),
+                                      e.rest_length_um);
+    for (int i = 0; i < 7; ++i) d(i) = r[i];
+    return;
+  }
+  V3<Dual> xa, xb;
+  for (int i = 0; i < 3; ++i) {
+    xa[i].v = s.position[e.a](i);
+    xa[i].d[i] = 1.0;
+    xb[i].v = s.position[e.b](i);
+    xb[i].d[6 + i] = 1.0;
+  }
+  // F = (I + [θ]ₓ) R Q: perturb R Q directly (the increment acts on the left).
+  const auto r = kinematics<Dual>(xa, perturbed_rotation(Fa, 3), xb, perturbed_rotation(Fb, 9), e.rest_length_um);
+  for (int i = 0; i < 7; ++i) {
+    d(i) = r[i].v;
+    G->row(i) = r[i].d.transpose();
+  }
+}
+
+BeamTree::BeamTree(std::int32_t node_count, std::vector<BeamElement> elements, const BeamMaterial& material)
+    : node_count_(node_count), elements_(std::move(elements)), material_(material) {
+  std::vector<Eigen::Triplet<double>> t;
+  for (const auto& e : elements_) {
+    if (e.a < 0 || e.b < 0 || e.a >= node_count || e.b >= node_count || e.a == e.b)
+      throw Error(ExitCode::internal, "beam element with invalid nodes");
+    if (!(e.rest_length_um > 0.0) || !(e.radius_um > 0.0))
+      throw InputError("beam element with rest length " + std::to_string(e.rest_length_um) + " µm and radius " +
+                       std::to_string(e.radius_um) + " µm (both must be > 0)");
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) {
+        const int ni = i < 6 ? e.a : e.b, nj = j < 6 ? e.a : e.b;
+        t.emplace_back(6 * ni + i % 6, 6 * nj + j % 6, 0.0);
+      }
+  }
+  for (int i = 0; i < 6 * node_count; ++i) t.emplace_back(i, i, 0.0);  // keep the diagonal even for lone nodes
+  pattern_.resize(6 * node_count, 6 * node_count);
+  pattern_.setFromTriplets(t.begin(), t.end());
+  pattern_.makeCompressed();
+  slots_.resize(elements_.size());
+  for (std::size_t k = 0; k < elements_.size(); ++k) {
+    const auto& e = elements_[k];
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) {
+        const int row = 6 * (i < 6 ? e.a : e.b) + i % 6, column = 6 * (j < 6 ? e.a : e.b) + j % 6;
+        const auto* begin = pattern_.innerIndexPtr() + pattern_.outerIndexPtr()[column];
+        const auto* end = pattern_.innerIndexPtr() + pattern_.outerIndexPtr()[column + 1];
+        const auto* it = std::lower_bound(begin, end, row);
+        slots_[k][12 * i + j] = static_cast<std::int32_t>(it - pattern_.innerIndexPtr());
+      }
+  }
+}
+
+double BeamTree::energy(const BeamState& s) const {
+  double E = 0.0;
+  Eigen::Matrix<double, 7, 1> d;
+  for (const auto& e : elements_) {
+    element_kinematics(e, s, d, nullptr);
+    E += 0.5 * d.dot(natural_stiffness(e, material_) * d);
+  }
+  return E;
+}
+
+void BeamTree::internal_forces(const BeamState& s, Eigen::VectorXd& g) const {
+  g.setZero(dof());
+  Eigen::Matrix<double, 7, 1> d;
+  Eigen::Matrix<double, 7, 12> G;
+  for (const auto& e : elements_) {
+    element_kinematics(e, s, d, &G);
+    const Eigen::Matrix<double, 12, 1> ge = G.transpose() * (natural_stiffness(e, material_) * d);
+    g.segment<6>(6 * e.a) += ge.head<6>();
+    g.segment<6>(6 * e.b) += ge.tail<6>();
+  }
+}
+
+void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const {
+  g.setZero(dof());
+  K = pattern_;
+  double* values = K.valuePtr();
+  Eigen::Matrix<double, 7, 1> d;
+  Eigen::Matrix<double, 7, 12> G;
+  for (std::size_t k = 0; k < elements_.size(); ++k) {
+    const auto& e = elements_[k];
+    element_kinematics(e, s, d, &G);
+    const Eigen::Matrix<double, 7, 7> Kn = natural_stiffness(e, material_);
+    const Eigen::Matrix<double, 12, 1> ge = G.transpose() * (Kn * d);
+    g.segment<6>(6 * e.a) += ge.head<6>();
+    g.segment<6>(6 * e.b) += ge.tail<6>();
+    const Eigen::Matrix<double, 12, 12> Ke = G.transpose() * Kn * G;
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) values[slots_[k][12 * i + j]] += Ke(i, j);
+  }
+}
+
+void BeamTree::exact_stiffness(const BeamState& s, Eigen::SparseMatrix<double>& K) const {
+  K = pattern_;
+  double* values = K.valuePtr();
+  for (std::size_t k = 0; k < elements_.size(); ++k) {
+    const auto& e = elements_[k];
+    BeamTree single(node_count_, {e}, material_);
+    for (int j = 0; j < 12; ++j) {
+      const int node = j < 6 ? e.a : e.b, c = j % 6;
+      const double eps = 1e-6 * (c < 3 ? e.rest_length_um : 1.0);  // steps relative to the element
+      Eigen::VectorXd gp, gm;
+      for (int sign : {+1, -1}) {
+        BeamState p = s;
+        Eigen::VectorXd dq = Eigen::VectorXd::Zero(dof());
+        dq(6 * node + c) = sign * eps;
+        apply_increment(p, dq);
+        single.internal_forces(p, sign > 0 ? gp : gm);
+      }
+      const Eigen::VectorXd column = (gp - gm) / (2 * eps);
+      for (int i = 0; i < 12; ++i) {
+        const int row_node = i < 6 ? e.a : e.b;
+        values[slots_[k][12 * i + j]] += column(6 * row_node + i % 6);
+      }
+    }
+  }
+  // Symmetrize the difference quotients (the exact Hessian is symmetric).
+  const Eigen::SparseMatrix<double> T = K.transpose();
+  K = 0.5 * (K + T);
+}
+
+Eigen::VectorXd BeamTree::lumped_mass() const {
+  Eigen::VectorXd m = Eigen::VectorXd::Zero(dof());
+  for (const auto& e : elements_) {
+    const double r = e.radius_um, half = 0.5 * e.rest_length_um;
+    const double A = M_PI * r * r, Ip = M_PI * r * r * r * r / 2.0;
+    for (const int n : {e.a, e.b}) {
+      m.segment<3>(6 * n).array() += material_.density * A * half;
+      m.segment<3>(6 * n + 3).array() += material_.density * Ip * half;
+    }
+  }
+  return m;
+}
+
+Eigen::VectorXd BeamTree::lumped_drag(double eta) const {
+  Eigen::VectorXd c = Eigen::VectorXd::Zero(dof());
+  for (const auto& e : elements_) {
+    const double r = e.radius_um, half = 0.5 * e.rest_length_um;
+    for (const int n : {e.a, e.b}) {
+      c.segment<3>(6 * n).array() += 4.0 * M_PI * eta * half;
+      c.segment<3>(6 * n + 3).array() += 4.0 * M_PI * eta * r * r * half;
+    }
+  }
+  return c;
+}
+
+int solve_static(const BeamTree& tree, BeamState& s, const std::vector<bool>& fixed, const Eigen::VectorXd& load,
+                 int load_steps, double tolerance) {
+  const int n = tree.dof();
+  std::vector<int> free_index(n, -1);
+  int nf = 0;
+  for (int i = 0; i < n; ++i)
+    if (!fixed[i]) free_index[i] = nf++;
+  int total = 0;
+  Eigen::VectorXd g;
+  Eigen::SparseMatrix<double> K;
+  for (int step = 1; step <= load_steps; ++step) {
+    const Eigen::VectorXd f = load * (static_cast<double>(step) / load_steps);
+    for (int it = 0;; ++it) {
+      tree.internal_forces(s, g);
+      Eigen::VectorXd r(nf);
+      for (int i = 0; i < n; ++i)
+        if (free_index[i] >= 0) r(free_index[i]) = f(i) - g(i);
+      if (r.lpNorm<Eigen::Infinity>() < tolerance) break;
+      if (it == 50)
+        throw Error(ExitCode::numerical, "beam static solve: no convergence in load step " + std::to_string(step) +
+                                             " (residual " + std::to_string(r.lpNorm<Eigen::Infinity>()) + " pN)");
+      tree.exact_stiffness(s, K);
+      std::vector<Eigen::Triplet<double>> t;
+      for (int j = 0; j < K.outerSize(); ++j)
+        for (Eigen::SparseMatrix<double>::InnerIterator e(K, j); e; ++e)
+          if (free_index[e.row()] >= 0 && free_index[e.col()] >= 0)
+            t.emplace_back(free_index[e.row()], free_index[e.col()], e.value());
+      Eigen::SparseMatrix<double> Kf(nf, nf);
+      Kf.setFromTriplets(t.begin(), t.end());
+      Eigen::SparseLU<Eigen::SparseMatrix<double>> lu(Kf);
+      if (lu.info() != Eigen::Success) throw Error(ExitCode::numerical, "beam static solve: singular stiffness");
+      const Eigen::VectorXd dx = lu.solve(r);
+      Eigen::VectorXd dq = Eigen::VectorXd::Zero(n);
+      for (int i = 0; i < n; ++i)
+        if (free_index[i] >= 0) dq(i) = dx(free_index[i]);
+      apply_increment(s, dq);
+      ++total;
+    }
+  }
+  return total;
+}
+
+void apply_increment(BeamState& s, const Eigen::VectorXd& dq) {
+  for (std::size_t n = 0; n < s.position.size(); ++n) {
+    s.position[n] += dq.segment<3>(6 * n);
+    s.rotation[n] = exp_map(dq.segment<3>(6 * n + 3)) * s.rotation[n];
+  }
+}
+
+}  // namespace filogen::deformation

@@ -1,0 +1,115 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Filopodia as trees of corotational 3D Timoshenko beam elements (paper II-B1).
+//
+// Units: µm, s, pN; masses in pN·s²/µm (= mg), so water's 1 pg/µm³ is 1e-9.
+// Degrees of freedom: 6 per node, (x, y, z, θx, θy, θz): a position and a spatial rotation
+// increment, R ← exp([θ]ₓ) R. Generalized forces are ordered the same way (force, moment).
+// Sign convention: `BeamTree::internal_forces` returns g = ∂E/∂q (the elastic gradient); the
+// elastic force on the nodes is −g. `stiffness` returns K ≈ ∂g/∂q.
+//
+// Formulation ("natural-mode" corotational beam, after Argyris and Crisfield): each element has
+// a frame E whose first axis is the chord x_b − x_a and whose second axis follows the mean of the
+// two nodes' second axes. The element's deformational coordinates are the stretch
+// u = |x_b − x_a| − L0 and the rotations θ_a = log(Eᵀ R_a Q_a), θ_b = log(Eᵀ R_b Q_b) of the nodes
+// relative to that frame (Q_a, Q_b are the constant rest offsets of the element frame in each
+// node's frame: identity along a straight branch, the branching rotation at a branch point). The
+// energy is ½ dᵀ K_n d with the natural Timoshenko stiffness K_n (7×7, below), so every rigid
+// motion costs exactly nothing and the response to small loads is the linear Timoshenko element's
+// (nodally exact for end loads, any element count). Large rotations are exact in the kinematics.
+//
+// The internal force is the exact gradient G ᵀ K_n d, G = ∂d/∂q computed by forward-mode
+// automatic differentiation of the kinematics. The stiffness used for the implicit step is the
+// material (Gauss–Newton) part Gᵀ K_n G: symmetric positive semi-definite and exact at every
+// stress-free configuration; the omitted geometric part Σ (K_n d)_i ∂²d_i/∂q² is proportional to
+// the element's internal forces (see `exact_stiffness` for tests and static solves).
+#pragma once
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace filogen::deformation {
+
+/// Table I: E_φ, ν_φ, plus density and the drag of the surrounding medium.
+struct BeamMaterial {
+  double young_modulus_pn_per_um2 = 1e3;  ///< E_φ (1 kPa = 1000 pN/µm²)
+  double poisson = 0.45;                  ///< ν_φ
+  double density = 1e-9;                  ///< [pN·s²/µm⁴] (1 pg/µm³)
+  double shear_modulus() const { return young_modulus_pn_per_um2 / (2.0 * (1.0 + poisson)); }
+  /// Shear correction factor of a circular section, κ = 6(1+ν)/(7+6ν) (Cowper 1966).
+  double shear_correction() const { return 6.0 * (1.0 + poisson) / (7.0 + 6.0 * poisson); }
+};
+
+/// One beam element between nodes a and b (indices into the tree's nodes).
+struct BeamElement {
+  std::int32_t a = 0, b = 1;
+  double radius_um = 0.1;       ///< circular section: A = πr², I = πr⁴/4, J = 2I
+  double rest_length_um = 1.0;  ///< L0
+  Eigen::Matrix3d rest_offset_a = Eigen::Matrix3d::Identity();  ///< Q_a: element rest frame in node a's frame
+  Eigen::Matrix3d rest_offset_b = Eigen::Matrix3d::Identity();  ///< Q_b
+};
+
+/// Natural stiffness K_n (7×7) of an element, coordinates (u, θa_x, θa_y, θa_z, θb_x, θb_y, θb_z):
+/// axial EA/L, torsion GJ/L on θb_x − θa_x, and per bending plane the Timoshenko block
+/// EI/(L(1+Φ)) [[4+Φ, 2−Φ], [2−Φ, 4+Φ]] with Φ = 12 EI / (κ G A L²).
+Eigen::Matrix<double, 7, 7> natural_stiffness(const BeamElement& e, const BeamMaterial& m);
+
+/// The state of a tree: node positions [µm] and rotations (node frame → world).
+struct BeamState {
+  std::vector<Eigen::Vector3d> position;
+  std::vector<Eigen::Matrix3d> rotation;
+};
+
+/// Deformational coordinates d (7) of element `e` and their Jacobian G = ∂d/∂q (7×12, columns
+/// (x_a, θ_a, x_b, θ_b)). Throws Error(numerical) when the element is folded back on itself
+/// (a relative rotation of π or a zero-length chord).
+void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<double, 7, 1>& d,
+                        Eigen::Matrix<double, 7, 12>* G);
+
+/// A tree of beam elements. Node 0 is the root (the filopodium base); elements may be in any
+/// order. The stiffness pattern is fixed at construction.
+class BeamTree {
+ public:
+  BeamTree(std::int32_t node_count, std::vector<BeamElement> elements, const BeamMaterial& material);
+
+  std::int32_t node_count() const { return node_count_; }
+  std::int32_t dof() const { return 6 * node_count_; }
+  const std::vector<BeamElement>& elements() const { return elements_; }
+  const BeamMaterial& material() const { return material_; }
+
+  double energy(const BeamState& s) const;
+  /// g = ∂E/∂q (size 6n).
+  void internal_forces(const BeamState& s, Eigen::VectorXd& g) const;
+  /// Material stiffness Gᵀ K_n G (6n × 6n, full symmetric, fixed pattern) and g together.
+  void forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const;
+  /// The exact Hessian of the energy by central differences of the exact gradient (12 gradient
+  /// evaluations per element; for tests and static reference solutions, not for time stepping).
+  void exact_stiffness(const BeamState& s, Eigen::SparseMatrix<double>& K) const;
+  /// Lumped translational mass and rotational inertia (isotropic ρ·I_p per unit length) per
+  /// node, as a diagonal of size 6n.
+  Eigen::VectorXd lumped_mass() const;
+  /// Lumped viscous drag of a cylinder in a medium of viscosity η [pN·s/µm²]: 4πη per unit
+  /// length for translation (slender-body order of magnitude) and 4πη r² per unit length for
+  /// rotation (rotating cylinder), as a diagonal of size 6n [pN·s/µm, pN·µm·s].
+  Eigen::VectorXd lumped_drag(double viscosity_pn_s_per_um2) const;
+
+ private:
+  std::int32_t node_count_;
+  std::vector<BeamElement> elements_;
+  BeamMaterial material_;
+  Eigen::SparseMatrix<double> pattern_;
+  std::vector<std::array<std::int32_t, 144>> slots_;  ///< per element, value index of each 12×12 entry
+};
+
+/// Static equilibrium g(q) = load by Newton's method with the exact stiffness, the load applied
+/// in `load_steps` equal increments; DoFs with fixed[i] keep their value. Loads are constant
+/// spatial forces and moments (6n). For tests and reference solutions. Returns the Newton
+/// iterations used in total; throws Error(numerical) when a load step does not converge.
+int solve_static(const BeamTree& tree, BeamState& s, const std::vector<bool>& fixed, const Eigen::VectorXd& load,
+                 int load_steps, double force_tolerance_pn);
+
+/// Applies the increment dq (6n: translations, spatial rotation vectors) to a state.
+void apply_increment(BeamState& s, const Eigen::VectorXd& dq);
+
+}  // namespace filogen::deformation

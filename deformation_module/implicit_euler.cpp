@@ -1,0 +1,26 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "deformation_module/implicit_euler.h"
+
+namespace filogen::deformation {
+
+void implicit_euler_system(const LinearizedObject& o, const Eigen::VectorXd& v, double h,
+                           const RayleighDamping& damping, Eigen::SparseMatrix<double>& A, Eigen::VectorXd& b) {
+  const double rK = damping.stiffness_s, rM = damping.mass_per_s;
+  const Eigen::VectorXd Kv = o.K * v;
+  const Eigen::VectorXd diag_B = rM * o.mass + o.drag;  // B = rK K + diag_B
+  b = h * (o.f - o.g - rK * Kv - diag_B.cwiseProduct(v) - h * Kv);
+  A = (h * rK + h * h) * o.K;
+  const Eigen::VectorXd diag_A = o.mass + h * diag_B;
+  for (Eigen::Index j = 0; j < A.outerSize(); ++j) {
+    bool found = false;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(A, j); it; ++it)
+      if (it.row() == j) {
+        it.valueRef() += diag_A(j);
+        found = true;
+        break;
+      }
+    if (!found) throw std::logic_error("implicit_euler_system: K must store its diagonal");
+  }
+}
+
+}  // namespace filogen::deformation

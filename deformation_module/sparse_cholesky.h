@@ -1,0 +1,44 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Sparse Cholesky factorization of the implicit-Euler matrices (paper Eqs. 3, 5) with CHOLMOD.
+// The symbolic analysis (fill-reducing ordering, elimination tree) is computed once and reused
+// for every numeric factorization while the sparsity pattern stays the same.
+#pragma once
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <memory>
+#include <string>
+
+namespace filogen::deformation {
+
+class SparseCholesky {
+ public:
+  enum class Kind {
+    /// Supernodal LLᵀ with CHOLMOD's fill-reducing ordering (the cell body).
+    body,
+    /// Simplicial LDLᵀ in the given (natural) order: a beam tree numbered leaves-first
+    /// (children before parents) factorizes without fill.
+    tree,
+  };
+  explicit SparseCholesky(Kind kind);
+  ~SparseCholesky();
+  SparseCholesky(SparseCholesky&&) noexcept;
+  SparseCholesky& operator=(SparseCholesky&&) noexcept;
+
+  /// Factorizes the symmetric positive definite A (full or lower storage; the lower triangle is
+  /// read). Analyzes the pattern on the first call and whenever it changed. Throws
+  /// Error(numerical) naming `what` when A is not positive definite.
+  void factorize(const Eigen::SparseMatrix<double>& A, const std::string& what);
+  Eigen::VectorXd solve(const Eigen::VectorXd& b) const;
+  Eigen::MatrixXd solve(const Eigen::MatrixXd& B) const;
+
+  int analyses() const;
+  int factorizations() const;
+  /// Non-zeros of the factor L (fill diagnostics).
+  long factor_nonzeros() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace filogen::deformation

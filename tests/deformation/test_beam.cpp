@@ -1,0 +1,231 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Corotational Timoshenko beams against analytic answers (issue #4, item 7).
+#include <gtest/gtest.h>
+
+#include <Eigen/SparseCholesky>
+#include <cmath>
+#include <random>
+
+#include "common/error.h"
+#include "deformation_module/beam.h"
+#include "deformation_module/rotation.h"
+
+using namespace filogen::deformation;
+
+namespace {
+
+constexpr double kLinearTolerance = 1e-9;     // issue: tip deflection to 1e-9 relative
+constexpr double kCorotationalTolerance = 1e-6;
+constexpr double kElasticaTolerance = 0.01;   // issue: within 1% with 20 elements
+constexpr double kFiniteDifferenceTolerance = 1e-6;
+
+/// A straight cantilever along x from the origin, `n` elements.
+struct Cantilever {
+  BeamTree tree;
+  BeamState state;
+  Cantilever(int n, double length, double radius, const BeamMaterial& m, const Eigen::Matrix3d& R = Eigen::Matrix3d::Identity())
+      : tree(make(n, length, radius, m)) {
+    for (int i = 0; i <= n; ++i) {
+      state.position.push_back(R * Eigen::Vector3d(length * i / n, 0, 0));
+      state.rotation.push_back(R);
+    }
+  }
+  static BeamTree make(int n, double length, double radius, const BeamMaterial& m) {
+    std::vector<BeamElement> e;
+    for (int i = 0; i < n; ++i) e.push_back({i, i + 1, radius, length / n});
+    return BeamTree(n + 1, e, m);
+  }
+  std::vector<bool> clamped() const {
+    std::vector<bool> f(tree.dof(), false);
+    for (int i = 0; i < 6; ++i) f[i] = true;
+    return f;
+  }
+};
+
+double timoshenko_tip(double F, double L, double r, const BeamMaterial& m) {
+  const double A = M_PI * r * r, I = M_PI * std::pow(r, 4) / 4.0;
+  return F * L * L * L / (3.0 * m.young_modulus_pn_per_um2 * I) + F * L / (m.shear_correction() * m.shear_modulus() * A);
+}
+
+Eigen::VectorXd solve_linear(const Cantilever& c, const Eigen::VectorXd& load) {
+  Eigen::VectorXd g;
+  Eigen::SparseMatrix<double> K;
+  c.tree.forces_and_stiffness(c.state, g, K);
+  const int n = c.tree.dof();
+  Eigen::SparseMatrix<double> Kf = K.bottomRightCorner(n - 6, n - 6);
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(Kf);
+  Eigen::VectorXd u = Eigen::VectorXd::Zero(n);
+  u.tail(n - 6) = ldlt.solve(load.tail(n - 6));
+  return u;
+}
+
+}  // namespace
+
+TEST(Beam, LinearCantileverTipDeflectionIsTimoshenkoForAnyElementCount) {
+  BeamMaterial m;
+  m.young_modulus_pn_per_um2 = 1e3;
+  m.poisson = 0.45;
+  // A stubby beam (L/r = 4), where shear matters, and a slender one.
+  for (double r : {0.5, 0.05})
+    for (int n : {1, 2, 3, 7, 20}) {
+      Cantilever c(n, 2.0, r, m);
+      Eigen::VectorXd load = Eigen::VectorXd::Zero(c.tree.dof());
+      load(6 * n + 1) = 0.3;  // tip force along y
+      const Eigen::VectorXd u = solve_linear(c, load);
+      const double expected = timoshenko_tip(0.3, 2.0, r, m);
+      EXPECT_NEAR(u(6 * n + 1) / expected, 1.0, kLinearTolerance) << "r " << r << " n " << n;
+    }
+}
+
+TEST(Beam, CorotationalSmallLoadMatchesTimoshenkoInAnyOrientation) {
+  BeamMaterial m;
+  // deflection/L ≈ 2e-5: the geometric nonlinearity is ≈ 1e-9 relative; round-off in the
+  // axial forces limits the static solve to ≈ 1e-8, hence kCorotationalTolerance.
+  const double r = 0.2, L = 3.0, F = 1e-5;
+  const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(0.3, -1.1, 2.0));
+  for (int n : {1, 4, 10}) {
+    Cantilever c(n, L, r, m, R);
+    Eigen::VectorXd load = Eigen::VectorXd::Zero(c.tree.dof());
+    load.segment<3>(6 * n) = F * (R * Eigen::Vector3d::UnitZ());
+    solve_static(c.tree, c.state, c.clamped(), load, 1, 1e-7 * F);
+    const double tip = (c.state.position[n] - R * Eigen::Vector3d(L, 0, 0)).dot(R * Eigen::Vector3d::UnitZ());
+    EXPECT_NEAR(tip / timoshenko_tip(F, L, r, m), 1.0, kCorotationalTolerance) << n;
+  }
+}
+
+TEST(Beam, LargeDeflectionCantileverMatchesTheElastica) {
+  // Mattiasson (1981): tip deflection v/L of an inextensible cantilever under a fixed-direction
+  // end load with PL²/EI = 1, 2, 5, 10.
+  const double load_factor[] = {1, 2, 5, 10};
+  const double expected[] = {0.30172, 0.49346, 0.71379, 0.81061};
+  BeamMaterial m;
+  const double L = 10.0, r = 0.02;  // slender: shear and stretch far below 1e-3
+  const double EI = m.young_modulus_pn_per_um2 * M_PI * std::pow(r, 4) / 4.0;
+  for (int k = 0; k < 4; ++k) {
+    Cantilever c(20, L, r, m);
+    Eigen::VectorXd load = Eigen::VectorXd::Zero(c.tree.dof());
+    load(6 * 20 + 1) = load_factor[k] * EI / (L * L);
+    solve_static(c.tree, c.state, c.clamped(), load, 10, 1e-7 * load(6 * 20 + 1));
+    EXPECT_NEAR(c.state.position[20].y() / L, expected[k], kElasticaTolerance * expected[k]) << load_factor[k];
+  }
+}
+
+TEST(Beam, TipMomentTwoPiEIOverLClosesTheBeamIntoACircle) {
+  BeamMaterial m;
+  const double L = 5.0, r = 0.05;
+  const double EI = m.young_modulus_pn_per_um2 * M_PI * std::pow(r, 4) / 4.0;
+  const int n = 20;
+  Cantilever c(n, L, r, m);
+  Eigen::VectorXd load = Eigen::VectorXd::Zero(c.tree.dof());
+  load(6 * n + 5) = 2.0 * M_PI * EI / L;  // moment about z
+  solve_static(c.tree, c.state, c.clamped(), load, 20, 1e-10 * EI / L);
+  // The tip comes back to the clamped base, turned by a full turn.
+  EXPECT_LT(c.state.position[n].norm() / L, 1e-6);
+  EXPECT_LT((c.state.rotation[n] - Eigen::Matrix3d::Identity()).norm(), 1e-6);
+  // Every node lies on the circle of circumference L (the chords of an inscribed polygon).
+  const double radius = L / (2.0 * n * std::sin(M_PI / n));
+  for (int i = 0; i <= n; ++i)
+    EXPECT_NEAR((c.state.position[i] - Eigen::Vector3d(0, radius, 0)).norm() / radius, 1.0, 1e-6) << i;
+}
+
+TEST(Beam, RigidMotionCostsNothing) {
+  BeamMaterial m;
+  Cantilever c(5, 2.0, 0.1, m);
+  const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(0, 0, M_PI / 2));  // 90° about z
+  for (auto& x : c.state.position) x = R * x + Eigen::Vector3d(1, 2, 3);
+  for (auto& Q : c.state.rotation) Q = R * Q;
+  Eigen::VectorXd g;
+  c.tree.internal_forces(c.state, g);
+  EXPECT_LT(g.norm(), 1e-12);
+  EXPECT_LT(c.tree.energy(c.state), 1e-24);
+}
+
+namespace {
+/// A bent, twisted, stretched tree with a branch, for the finite-difference checks.
+struct Bent {
+  BeamTree tree;
+  BeamState state;
+  Bent() : tree(make()) {
+    std::mt19937 gen(7);
+    std::uniform_real_distribution<double> u(-1, 1);
+    for (int i = 0; i < 5; ++i) {
+      state.position.push_back(Eigen::Vector3d(0.5 * i, 0, 0) + 0.05 * Eigen::Vector3d(u(gen), u(gen), u(gen)));
+      state.rotation.push_back(exp_map(0.2 * Eigen::Vector3d(u(gen), u(gen), u(gen))));
+    }
+    state.position[4] = state.position[2] + Eigen::Vector3d(0.2, 0.4, 0.1);
+    const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(1.0, 0.5, -2.0));  // a large rigid rotation on top
+    for (auto& x : state.position) x = R * x;
+    for (auto& Q : state.rotation) Q = R * Q;
+  }
+  static BeamTree make() {
+    BeamMaterial m;
+    std::vector<BeamElement> e = {{0, 1, 0.2, 0.5}, {1, 2, 0.15, 0.5}, {2, 3, 0.1, 0.5}, {2, 4, 0.1, 0.45}};
+    e[3].rest_offset_a = exp_map(Eigen::Vector3d(0, 0, 1.0));  // branching at 57°
+    return BeamTree(5, e, m);
+  }
+};
+}  // namespace
+
+TEST(Beam, ForcesAreTheGradientOfTheEnergy) {
+  Bent b;
+  Eigen::VectorXd g;
+  b.tree.internal_forces(b.state, g);
+  const double eps = 1e-6;
+  for (int i = 0; i < b.tree.dof(); ++i) {
+    double e[2];
+    for (int s = 0; s < 2; ++s) {
+      BeamState p = b.state;
+      Eigen::VectorXd dq = Eigen::VectorXd::Zero(b.tree.dof());
+      dq(i) = s ? -eps : eps;
+      apply_increment(p, dq);
+      e[s] = b.tree.energy(p);
+    }
+    EXPECT_NEAR((e[0] - e[1]) / (2 * eps), g(i), kFiniteDifferenceTolerance * g.lpNorm<Eigen::Infinity>()) << i;
+  }
+}
+
+TEST(Beam, MaterialStiffnessIsTheDerivativeOfTheForcesWhenUnstressedAndCloseOtherwise) {
+  // Stress-free (a rigidly moved rest shape): the material stiffness is exact.
+  Cantilever c(4, 2.0, 0.1, BeamMaterial{});
+  const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(0.7, -0.2, 1.3));
+  for (auto& x : c.state.position) x = R * x;
+  for (auto& Q : c.state.rotation) Q = R * Q;
+  Eigen::VectorXd g;
+  Eigen::SparseMatrix<double> K, Kx;
+  c.tree.forces_and_stiffness(c.state, g, K);
+  c.tree.exact_stiffness(c.state, Kx);
+  EXPECT_LT((Eigen::MatrixXd(K) - Eigen::MatrixXd(Kx)).norm() / Eigen::MatrixXd(K).norm(), kFiniteDifferenceTolerance);
+  // Bent: the omitted geometric part is proportional to the internal forces.
+  Bent b;
+  b.tree.forces_and_stiffness(b.state, g, K);
+  b.tree.exact_stiffness(b.state, Kx);
+  const double rel = (Eigen::MatrixXd(K) - Eigen::MatrixXd(Kx)).norm() / Eigen::MatrixXd(Kx).norm();
+  RecordProperty("geometric_stiffness_share", std::to_string(rel));
+  EXPECT_LT(rel, 0.5);
+}
+
+TEST(Beam, ResultsAreTheSameInSIAndInMicronPiconewtonUnits) {
+  // The same cantilever in µm/pN (E = 1 kPa = 1e3 pN/µm²) and in m/N (E = 1e3 Pa).
+  BeamMaterial um, si;
+  um.young_modulus_pn_per_um2 = 1e3;
+  si.young_modulus_pn_per_um2 = 1e3;
+  Cantilever a(10, 3.0, 0.25, um), b(10, 3e-6, 0.25e-6, si);
+  Eigen::VectorXd la = Eigen::VectorXd::Zero(a.tree.dof()), lb = la;
+  la(6 * 10 + 1) = 2.0;     // 2 pN
+  lb(6 * 10 + 1) = 2e-12;   // 2 pN in N
+  solve_static(a.tree, a.state, a.clamped(), la, 4, 1e-10);
+  solve_static(b.tree, b.state, b.clamped(), lb, 4, 1e-22);
+  for (int i = 0; i <= 10; ++i) EXPECT_NEAR(a.state.position[i].y(), b.state.position[i].y() * 1e6, 1e-9);
+}
+
+TEST(Beam, VerySlenderBeamStaysFinite) {
+  // L/r = 1000 under a large end load.
+  BeamMaterial m;
+  const double L = 50.0, r = 0.05;
+  const double EI = m.young_modulus_pn_per_um2 * M_PI * std::pow(r, 4) / 4.0;
+  Cantilever c(40, L, r, m);
+  Eigen::VectorXd load = Eigen::VectorXd::Zero(c.tree.dof());
+  load(6 * 40 + 1) = 5.0 * EI / (L * L);
+  solve_static(c.tree, c.state, c.clamped(), load, 10, 1e-7 * load(6 * 40 + 1));
+  EXPECT_NEAR(c.state.position[40].y() / L, 0.71379, 0.01);
+}
