@@ -189,10 +189,15 @@ struct DeformationParams {
   double beam_element_length_um = 0.5;        ///< target beam element length (coarser than l_c)
   double coupling_tolerance_um = 1e-4;        ///< Gauss–Seidel tolerance on the base constraint
   std::int64_t coupling_max_iterations = 200; ///< Gauss–Seidel iteration limit
+  double medium_viscosity_pa_s = 1e-3;        ///< η of the medium around the cell (water: 1e-3 Pa·s)
 
   double young_modulus_filopodium_pn_per_um2() const { return young_modulus_filopodium_kpa * 1000.0; }
   double young_modulus_cell_pn_per_um2() const { return young_modulus_cell_kpa * 1000.0; }
   double cell_pressure_pn_per_um2() const { return cell_pressure_pa; }
+  /// 1 pg = 1e-9 of our mass unit pN·s²/µm (= 1 mg).
+  double density_pn_s2_per_um4() const { return density_pg_per_um3 * 1e-9; }
+  /// 1 Pa·s = 1 pN·s/µm².
+  double viscosity_pn_s_per_um2() const { return medium_viscosity_pa_s; }
 
   template <class V>
   void visit(V& v) {
@@ -214,6 +219,8 @@ struct DeformationParams {
     v(coupling_tolerance_um, "coupling_tolerance_um", "Gauss–Seidel tolerance on the base constraint [µm]",
       Range::positive());
     v(coupling_max_iterations, "coupling_max_iterations", "Gauss–Seidel iteration limit", Range::closed(1, 1e6));
+    v(medium_viscosity_pa_s, "medium_viscosity_pa_s",
+      "η: viscosity of the medium; drag on body and filopodia [Pa·s] (water: 1e-3)", Range::positive());
   }
   void check() const;
 };

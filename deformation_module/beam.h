@@ -67,10 +67,11 @@ struct BeamState {
 void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<double, 7, 1>& d,
                         Eigen::Matrix<double, 7, 12>* G);
 
-/// A tree of beam elements. Node 0 is the root (the filopodium base); elements may be in any
-/// order. The stiffness pattern is fixed at construction.
+/// A tree of beam elements; elements may be in any order. The stiffness pattern is fixed at
+/// construction.
 class BeamTree {
  public:
+  BeamTree() = default;
   BeamTree(std::int32_t node_count, std::vector<BeamElement> elements, const BeamMaterial& material);
 
   std::int32_t node_count() const { return node_count_; }
@@ -95,7 +96,7 @@ class BeamTree {
   Eigen::VectorXd lumped_drag(double viscosity_pn_s_per_um2) const;
 
  private:
-  std::int32_t node_count_;
+  std::int32_t node_count_ = 0;
   std::vector<BeamElement> elements_;
   BeamMaterial material_;
   Eigen::SparseMatrix<double> pattern_;

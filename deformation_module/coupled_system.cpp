@@ -1,0 +1,235 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "deformation_module/coupled_system.h"
+
+#include <Eigen/Cholesky>
+#include <cmath>
+
+#include "common/error.h"
+#include "deformation_module/rotation.h"
+#include "deformation_module/sparse_cholesky.h"
+
+namespace filogen::deformation {
+
+Eigen::Vector3d MappedBase::position(const TetBody& body, const Eigen::VectorXd& x) const {
+  const auto& t = body.tetrahedra()[tetrahedron];
+  Eigen::Vector3d r = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 4; ++i) r += barycentric[i] * x.segment<3>(3 * t[i]);
+  return r;
+}
+
+Eigen::Matrix3d MappedBase::rotation(const TetBody& body, const Eigen::VectorXd& x) const {
+  return body.rotation(x, tetrahedron) * rest_rotation;
+}
+
+Eigen::Matrix<double, 6, 12> base_jacobian(const TetBody& body, const Eigen::VectorXd& x, const MappedBase& base) {
+  const auto& t = body.tetrahedra()[base.tetrahedron];
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 4; ++i) c += 0.25 * x.segment<3>(3 * t[i]);
+  Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
+  std::array<Eigen::Vector3d, 4> d;
+  for (int i = 0; i < 4; ++i) {
+    d[i] = x.segment<3>(3 * t[i]) - c;
+    J += d[i].squaredNorm() * Eigen::Matrix3d::Identity() - d[i] * d[i].transpose();
+  }
+  const Eigen::Matrix3d Jinv = J.inverse();
+  Eigen::Matrix<double, 6, 12> H;
+  for (int i = 0; i < 4; ++i) {
+    H.block<3, 3>(0, 3 * i) = base.barycentric[i] * Eigen::Matrix3d::Identity();
+    H.block<3, 3>(3, 3 * i) = Jinv * hat(d[i]);
+  }
+  return H;
+}
+
+namespace {
+
+/// 6-vector violation δ = (r − q0, log(R_r R_q0ᵀ)).
+Eigen::Matrix<double, 6, 1> violation(const Eigen::Vector3d& r, const Eigen::Matrix3d& Rr, const Eigen::Vector3d& q0,
+                                      const Eigen::Matrix3d& R0) {
+  Eigen::Matrix<double, 6, 1> d;
+  d.head<3>() = r - q0;
+  d.tail<3>() = log_map(Rr * R0.transpose());
+  return d;
+}
+
+}  // namespace
+
+struct CoupledSystem::Impl {
+  const TetBody& body;
+  Eigen::VectorXd x, v;
+  std::vector<FilopodiumBody> filopodia;
+  CouplingSettings settings;
+  Eigen::VectorXd body_mass, body_drag;
+  SparseCholesky body_solver{SparseCholesky::Kind::body};
+  std::vector<SparseCholesky> tree_solvers;
+  std::vector<Eigen::VectorXd> tree_mass, tree_drag;
+
+  Impl(const TetBody& b) : body(b) {}
+};
+
+CoupledSystem::CoupledSystem(const TetBody& body, Eigen::VectorXd x, Eigen::VectorXd v,
+                             std::vector<FilopodiumBody> filopodia, const CouplingSettings& settings)
+    : impl_(std::make_unique<Impl>(body)) {
+  Impl& s = *impl_;
+  s.x = std::move(x);
+  s.v = std::move(v);
+  s.filopodia = std::move(filopodia);
+  s.settings = settings;
+  const auto& vol = body.lumped_volume_um3();
+  double total = 0.0;
+  for (double w : vol) total += w;
+  // Stokes drag of the sphere of the body's volume, spread over the vertices by volume.
+  const double radius = std::cbrt(3.0 * total / (4.0 * M_PI));
+  const double stokes = 6.0 * M_PI * settings.viscosity_pn_s_per_um2 * radius;
+  const double density = body.material().density;
+  s.body_mass.resize(3 * body.vertex_count());
+  s.body_drag.resize(3 * body.vertex_count());
+  for (int i = 0; i < body.vertex_count(); ++i) {
+    s.body_mass.segment<3>(3 * i).setConstant(density * vol[i]);
+    s.body_drag.segment<3>(3 * i).setConstant(stokes * vol[i] / total);
+  }
+  for (const auto& f : s.filopodia) {
+    s.tree_solvers.emplace_back(SparseCholesky::Kind::tree);
+    s.tree_mass.push_back(f.tree.lumped_mass());
+    s.tree_drag.push_back(f.tree.lumped_drag(settings.viscosity_pn_s_per_um2));
+  }
+}
+
+CoupledSystem::~CoupledSystem() = default;
+
+const Eigen::VectorXd& CoupledSystem::body_positions() const { return impl_->x; }
+const Eigen::VectorXd& CoupledSystem::body_velocities() const { return impl_->v; }
+const std::vector<FilopodiumBody>& CoupledSystem::filopodia() const { return impl_->filopodia; }
+int CoupledSystem::body_analyses() const { return impl_->body_solver.analyses(); }
+
+double CoupledSystem::elastic_energy() const {
+  double e = impl_->body.energy(impl_->x);
+  for (const auto& f : impl_->filopodia) e += f.tree.energy(f.state);
+  return e;
+}
+
+double CoupledSystem::kinetic_energy() const {
+  const Impl& s = *impl_;
+  double e = 0.5 * s.v.dot(s.body_mass.cwiseProduct(s.v));
+  for (std::size_t k = 0; k < s.filopodia.size(); ++k)
+    e += 0.5 * s.filopodia[k].velocity.dot(s.tree_mass[k].cwiseProduct(s.filopodia[k].velocity));
+  return e;
+}
+
+CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Handle& handle) {
+  Impl& s = *impl_;
+  const double h = s.settings.step_s;
+  const TetBody& body = s.body;
+
+  // ---- free motion of the body (Eq. 5 with λ = 0) -------------------------------------------
+  LinearizedObject lo;
+  lo.mass = s.body_mass;
+  lo.drag = s.body_drag;
+  body.internal_forces(s.x, lo.g);
+  body.stiffness(s.x, lo.K);
+  lo.f = body_force;
+  for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
+    const int vtx = handle.vertices[i];
+    // A spring to the target at the end of the step: g = k (x − T), K = k I.
+    lo.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (s.x.segment<3>(3 * vtx) - handle.targets[i]);
+    for (int c = 0; c < 3; ++c) lo.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
+  }
+  Eigen::SparseMatrix<double> A;
+  Eigen::VectorXd b;
+  implicit_euler_system(lo, s.v, h, s.settings.damping, A, b);
+  s.body_solver.factorize(A, "cell body");
+  Eigen::VectorXd dv = s.body_solver.solve(b);
+
+  // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
+  const std::size_t m = s.filopodia.size();
+  std::vector<Eigen::VectorXd> dq(m);
+  for (std::size_t k = 0; k < m; ++k) {
+    FilopodiumBody& f = s.filopodia[k];
+    LinearizedObject t;
+    t.mass = s.tree_mass[k];
+    t.drag = s.tree_drag[k];
+    f.tree.forces_and_stiffness(f.state, t.g, t.K);
+    t.f = f.external;
+    Eigen::SparseMatrix<double> At;
+    Eigen::VectorXd bt;
+    implicit_euler_system(t, f.velocity, h, s.settings.damping, At, bt);
+    s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
+    dq[k] = s.tree_solvers[k].solve(bt);
+  }
+
+  CouplingReport report;
+  if (m > 0) {
+    // ---- constraint violations after the free motion ----------------------------------------
+    const Eigen::VectorXd x_free = s.x + h * (s.v + dv);
+    Eigen::VectorXd delta(6 * m);
+    std::vector<Eigen::Matrix<double, 6, 12>> Hc(m);
+    for (std::size_t k = 0; k < m; ++k) {
+      const FilopodiumBody& f = s.filopodia[k];
+      const int b0 = f.base_node();
+      const Eigen::Matrix<double, 6, 1> v0 = f.velocity.segment<6>(6 * b0) + dq[k].segment<6>(6 * b0);
+      const Eigen::Vector3d q0 = f.state.position[b0] + h * v0.head<3>();
+      const Eigen::Matrix3d R0 = exp_map(h * v0.tail<3>()) * f.state.rotation[b0];
+      delta.segment<6>(6 * k) = violation(f.base.position(body, x_free), f.base.rotation(body, x_free), q0, R0);
+      Hc[k] = base_jacobian(body, x_free, f.base);
+    }
+    // ---- compliance W = h² (H_c A_c⁻¹ H_cᵀ + H_φ A_φ⁻¹ H_φᵀ) --------------------------------------
+    const int n3 = static_cast<int>(s.x.size());
+    Eigen::MatrixXd HcT = Eigen::MatrixXd::Zero(n3, 6 * m);
+    for (std::size_t k = 0; k < m; ++k) {
+      const auto& t = body.tetrahedra()[s.filopodia[k].base.tetrahedron];
+      for (int i = 0; i < 4; ++i) HcT.block(3 * t[i], 6 * k, 3, 6) = Hc[k].block<6, 3>(0, 3 * i).transpose();
+    }
+    const Eigen::MatrixXd C = s.body_solver.solve(HcT);  // A_c⁻¹ H_cᵀ
+    Eigen::MatrixXd W = h * h * (HcT.transpose() * C);
+    std::vector<Eigen::MatrixXd> Cf(m);
+    for (std::size_t k = 0; k < m; ++k) {
+      Eigen::MatrixXd HfT = Eigen::MatrixXd::Zero(s.filopodia[k].tree.dof(), 6);
+      const int b0 = s.filopodia[k].base_node();
+      HfT.middleRows<6>(6 * b0).setIdentity();
+      Cf[k] = s.tree_solvers[k].solve(HfT);
+      W.block<6, 6>(6 * k, 6 * k) += h * h * Cf[k].middleRows<6>(6 * b0);
+    }
+    // ---- Gauss–Seidel on W λ = δ_free (block 6×6 per base) ------------------------------------
+    std::vector<Eigen::LDLT<Eigen::Matrix<double, 6, 6>>> diag(m);
+    for (std::size_t k = 0; k < m; ++k) diag[k].compute(W.block<6, 6>(6 * k, 6 * k));
+    Eigen::VectorXd lambda = Eigen::VectorXd::Zero(6 * m);
+    Eigen::VectorXd residual = delta;  // δ_free − W λ
+    auto worst = [&](const Eigen::VectorXd& r) {
+      double w = 0.0;
+      for (std::size_t k = 0; k < m; ++k)
+        w = std::max({w, r.segment<3>(6 * k).norm(), r.segment<3>(6 * k + 3).norm() * s.filopodia[k].base_radius_um});
+      return w;
+    };
+    report.residual_um = worst(residual);
+    while (report.residual_um > s.settings.tolerance_um && report.iterations < s.settings.max_iterations) {
+      for (std::size_t k = 0; k < m; ++k) {
+        const Eigen::Matrix<double, 6, 1> dl = diag[k].solve(residual.segment<6>(6 * k));
+        lambda.segment<6>(6 * k) += dl;
+        residual -= W.middleCols<6>(6 * k) * dl;
+      }
+      ++report.iterations;
+      report.residual_um = worst(residual);
+    }
+    report.converged = report.residual_um <= s.settings.tolerance_um;
+    // ---- corrective motion (Eqs. 8, 9) ----------------------------------------------------------
+    dv -= h * (C * lambda);
+    for (std::size_t k = 0; k < m; ++k) dq[k] += h * (Cf[k] * lambda.segment<6>(6 * k));
+  }
+
+  // ---- update the states --------------------------------------------------------------------
+  s.v += dv;
+  s.x += h * s.v;
+  for (std::size_t k = 0; k < m; ++k) {
+    FilopodiumBody& f = s.filopodia[k];
+    f.velocity += dq[k];
+    apply_increment(f.state, h * f.velocity);
+    const Eigen::Matrix<double, 6, 1> d =
+        violation(f.base.position(body, s.x), f.base.rotation(body, s.x), f.state.position[f.base_node()],
+                  f.state.rotation[f.base_node()]);
+    report.violation_um = std::max(report.violation_um, d.head<3>().norm());
+    report.violation_rad = std::max(report.violation_rad, d.tail<3>().norm());
+  }
+  if (!s.x.allFinite()) throw Error(ExitCode::numerical, "cell body: non-finite positions after an internal step");
+  return report;
+}
+
+}  // namespace filogen::deformation

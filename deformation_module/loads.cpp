@@ -1,0 +1,184 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "deformation_module/loads.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "common/error.h"
+#include "common/rng.h"
+
+namespace filogen::deformation {
+namespace {
+
+double body_volume(const TetBody& body) {
+  double v = 0.0;
+  for (double w : body.lumped_volume_um3()) v += w;
+  return v;
+}
+
+Eigen::Vector3d rest_centroid(const TetBody& body) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  const auto& vol = body.lumped_volume_um3();
+  double total = 0.0;
+  for (int i = 0; i < body.vertex_count(); ++i) {
+    c += vol[i] * body.rest_vertices()[i];
+    total += vol[i];
+  }
+  return c / total;
+}
+
+double equivalent_radius(const TetBody& body) { return std::cbrt(3.0 * body_volume(body) / (4.0 * M_PI)); }
+
+}  // namespace
+
+BodySurface body_surface(const TetBody& body) {
+  // A face is on the boundary when exactly one tetrahedron has it.
+  std::map<std::array<std::int32_t, 3>, std::pair<int, std::array<std::int32_t, 3>>> count;
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // outward for positive tets
+  for (const auto& t : body.tetrahedra())
+    for (const auto& f : kFace) {
+      std::array<std::int32_t, 3> oriented{t[f[0]], t[f[1]], t[f[2]]};
+      std::array<std::int32_t, 3> key = oriented;
+      std::sort(key.begin(), key.end());
+      auto& e = count[key];
+      ++e.first;
+      e.second = oriented;
+    }
+  BodySurface s;
+  std::vector<char> on(body.vertex_count(), 0);
+  for (const auto& [key, e] : count)
+    if (e.first == 1) {
+      s.faces.push_back(e.second);
+      for (auto v : key) on[v] = 1;
+    }
+  for (int i = 0; i < body.vertex_count(); ++i)
+    if (on[i]) s.vertices.push_back(i);
+  return s;
+}
+
+double PressureField::at(const Eigen::Vector3d& X) const {
+  double p = 0.0;
+  for (std::size_t k = 0; k < centres.size(); ++k)
+    p += amplitudes[k] * std::exp(-(X - centres[k]).squaredNorm() / (2.0 * width_um * width_um));
+  return p;
+}
+
+PressureField draw_pressure_field(const TetBody& body, const BodySurface& surface, double magnitude,
+                                  std::uint64_t seed, std::int64_t step, int bump_count) {
+  PressureField f;
+  f.width_um = 0.35 * equivalent_radius(body);
+  if (surface.vertices.empty() || magnitude == 0.0) return f;
+  Rng rng(seed, "deformation.pressure", static_cast<std::uint64_t>(step), 0);
+  for (int k = 0; k < bump_count; ++k) {
+    f.centres.push_back(body.rest_vertices()[surface.vertices[rng.below(surface.vertices.size())]]);
+    f.amplitudes.push_back(rng.uniform(-1.0, 1.0));
+  }
+  double peak = 0.0;
+  for (auto v : surface.vertices) peak = std::max(peak, std::abs(f.at(body.rest_vertices()[v])));
+  if (peak > 0.0)
+    for (auto& a : f.amplitudes) a *= magnitude / peak;
+  return f;
+}
+
+Eigen::VectorXd pressure_forces(const TetBody& body, const BodySurface& surface, const PressureField& field,
+                                const Eigen::VectorXd& x) {
+  Eigen::VectorXd f = Eigen::VectorXd::Zero(x.size());
+  if (field.centres.empty()) return f;
+  const auto& X = body.rest_vertices();
+  for (const auto& face : surface.faces) {
+    const Eigen::Vector3d a = x.segment<3>(3 * face[0]), b = x.segment<3>(3 * face[1]), c = x.segment<3>(3 * face[2]);
+    const Eigen::Vector3d area_normal = 0.5 * (b - a).cross(c - a);  // |.| = area, outward
+    const double p = field.at((X[face[0]] + X[face[1]] + X[face[2]]) / 3.0);
+    const Eigen::Vector3d share = -p * area_normal / 3.0;
+    for (auto v : face) f.segment<3>(3 * v) += share;
+  }
+  return f;
+}
+
+Trajectory::Trajectory(const MotionParams& motion, std::uint64_t seed, double dt, double t_end) {
+  if (motion.trajectory == "csv") {
+    const std::filesystem::path path = motion.trajectory_file.value;
+    std::ifstream in(path);
+    if (!in) throw InputError("[motion] trajectory_file " + path.string() + ": cannot be read");
+    std::string line;
+    int number = 0;
+    while (std::getline(in, line)) {
+      ++number;
+      if (line.empty() || line[0] == '#') continue;
+      std::replace(line.begin(), line.end(), ',', ' ');
+      std::istringstream row(line);
+      double t, x, y, z;
+      if (!(row >> t >> x >> y >> z)) {
+        if (t_.empty() && number == 1) continue;  // a header
+        throw InputError(path.string() + ":" + std::to_string(number) + ": expected t_s,x_um,y_um,z_um, got \"" +
+                         line + "\"");
+      }
+      if (!t_.empty() && !(t > t_.back()))
+        throw InputError(path.string() + ":" + std::to_string(number) + ": times must increase (" +
+                         std::to_string(t) + " s after " + std::to_string(t_.back()) + " s)");
+      t_.push_back(t);
+      p_.emplace_back(x, y, z);
+    }
+    if (t_.empty()) throw InputError(path.string() + ": no trajectory rows (expected t_s,x_um,y_um,z_um)");
+    if (t_.front() > 0.0 || t_.back() < t_end)
+      throw InputError(path.string() + ": the trajectory covers t = " + std::to_string(t_.front()) + " … " +
+                       std::to_string(t_.back()) + " s but the run needs 0 … " + std::to_string(t_end) + " s");
+    const Eigen::Vector3d first = p_.front();
+    for (auto& p : p_) p -= first;
+    return;
+  }
+  // Persistent random walk: OU velocity per axis, exact discretization at ΔT.
+  const double decay = std::exp(-dt / motion.persistence_s);
+  const double sigma = motion.speed_um_per_s / std::sqrt(M_PI / 2.0);  // E|v| of a 2D Gaussian = σ√(π/2)
+  Rng rng(seed, "deformation.trajectory", 0, 0);
+  Eigen::Vector3d v(sigma * rng.normal(), sigma * rng.normal(), 0.0);
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  t_.push_back(0.0);
+  p_.push_back(p);
+  const auto steps = static_cast<std::int64_t>(std::ceil(t_end / dt - 1e-9));
+  for (std::int64_t i = 1; i <= std::max<std::int64_t>(steps, 1); ++i) {
+    p += v * dt;  // (the exact OU position integral differs by O(ΔT/τ); this is the walk we define)
+    t_.push_back(static_cast<double>(i) * dt);
+    p_.push_back(p);
+    const double s = sigma * std::sqrt(1.0 - decay * decay);
+    v = decay * v + Eigen::Vector3d(s * rng.normal(), s * rng.normal(), 0.0);
+  }
+}
+
+Eigen::Vector3d Trajectory::displacement_at(double t) const {
+  if (t <= t_.front()) return p_.front();
+  if (t >= t_.back()) return p_.back();
+  const auto it = std::upper_bound(t_.begin(), t_.end(), t);
+  const std::size_t k = static_cast<std::size_t>(it - t_.begin());
+  const double w = (t - t_[k - 1]) / (t_[k] - t_[k - 1]);
+  return (1.0 - w) * p_[k - 1] + w * p_[k];
+}
+
+Eigen::Vector3d step_rotation(double gamma, std::uint64_t seed, std::int64_t step) {
+  Rng rng(seed, "deformation.rotation", static_cast<std::uint64_t>(step), 0);
+  const double z = rng.uniform(-1.0, 1.0), phi = rng.uniform(0.0, 2.0 * M_PI);
+  const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+  return gamma * Eigen::Vector3d(r * std::cos(phi), r * std::sin(phi), z);
+}
+
+std::vector<std::int32_t> handle_vertices(const TetBody& body) {
+  const Eigen::Vector3d c = rest_centroid(body);
+  const double radius = 0.3 * equivalent_radius(body);
+  std::vector<std::pair<double, std::int32_t>> d;
+  for (int i = 0; i < body.vertex_count(); ++i) d.emplace_back((body.rest_vertices()[i] - c).norm(), i);
+  std::sort(d.begin(), d.end());
+  std::vector<std::int32_t> out;
+  for (std::size_t k = 0; k < d.size(); ++k)
+    if (k < 4 || d[k].first <= radius) out.push_back(d[k].second);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+double handle_stiffness_pn_per_um(const TetBody& body) {
+  return 10.0 * body.material().young_modulus_pn_per_um2 * equivalent_radius(body);
+}
+
+}  // namespace filogen::deformation
