@@ -1,3 +1,446 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// Placeholder so the tree builds while the body model is written (issue #4).
+// Corotational linear tetrahedra (equations in tet_body.h).
 #include "deformation_module/tet_body.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "common/error.h"
+
+namespace filogen::deformation {
+
+namespace {
+
+using Eigen::Matrix3d;
+using Eigen::Vector3d;
+using StorageIndex = Eigen::SparseMatrix<double>::StorageIndex;
+
+/// Polar decomposition of one deformation gradient with inversion handling.
+struct Polar {
+  Matrix3d R;       ///< proper rotation
+  Vector3d sigma;   ///< signed singular values (the smallest negated for an inverted element)
+};
+
+Polar polar_decomposition(const Matrix3d& F) {
+  Eigen::JacobiSVD<Matrix3d, Eigen::NoQRPreconditioner> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Matrix3d U = svd.matrixU();
+  const Matrix3d& V = svd.matrixV();
+  Vector3d sigma = svd.singularValues();  // descending, ≥ 0
+  if (U.determinant() * V.determinant() < 0) {
+    U.col(2) = -U.col(2);
+    sigma(2) = -sigma(2);
+  }
+  return {U * V.transpose(), sigma};
+}
+
+}  // namespace
+
+void BodyMaterial::validate() const {
+  if (!std::isfinite(young_modulus_pn_per_um2) || young_modulus_pn_per_um2 <= 0)
+    throw UsageError(fmt::format("body material: young_modulus = {} pN/µm² (must be > 0)", young_modulus_pn_per_um2));
+  if (!std::isfinite(poisson) || poisson <= -1 || poisson >= 0.5)
+    throw UsageError(fmt::format("body material: poisson = {} (must be in (-1, 0.5))", poisson));
+  if (!std::isfinite(density) || density < 0)
+    throw UsageError(fmt::format("body material: density = {} pN·s²/µm⁴ (must be >= 0)", density));
+}
+
+double BodyMaterial::lame_mu() const { return young_modulus_pn_per_um2 / (2 * (1 + poisson)); }
+double BodyMaterial::lame_lambda() const {
+  return young_modulus_pn_per_um2 * poisson / ((1 + poisson) * (1 - 2 * poisson));
+}
+
+struct TetBody::Impl {
+  std::vector<Vector3d> rest;
+  std::vector<std::array<std::int32_t, 4>> tets;
+  BodyMaterial material;
+  double mu = 0, lambda = 0, kappa = 0;
+  bool nodal = false;
+
+  std::vector<Matrix3d> dm_inv;                 // D_m⁻¹ per tet
+  std::vector<double> rest_volume;              // V_τ
+  std::vector<std::array<Vector3d, 4>> grad_n;  // n_a = ∇N_a per tet
+  std::vector<double> lumped;                   // V_n
+
+  Eigen::SparseMatrix<double> pattern;  // fixed pattern, zero values
+  // Offset in the value array of entry (row 3·v_a, column 3·v_b + c): index ((t·4 + a)·4 + b)·3 + c.
+  std::vector<StorageIndex> tet_offsets;
+
+  // Nodal averaging only: star of every vertex n (sorted vertices of its incident tets, CSR), the
+  // incident tets of n (CSR) with the local star index of each of their 4 vertices, and the value
+  // offsets of the 3×3 blocks of all star pairs (|s|² · 3 per vertex, (i·|s| + j)·3 + c).
+  std::vector<std::int32_t> star_ptr, star;
+  std::vector<std::int32_t> inc_ptr, inc_tet;
+  std::vector<std::array<std::int32_t, 4>> inc_local;
+  std::vector<std::int64_t> node_off_ptr;
+  std::vector<StorageIndex> node_offsets;
+
+  std::int32_t n() const { return static_cast<std::int32_t>(rest.size()); }
+  std::int32_t m() const { return static_cast<std::int32_t>(tets.size()); }
+
+  void check_x(const Eigen::VectorXd& x) const {
+    if (x.size() != 3 * static_cast<Eigen::Index>(rest.size()))
+      throw std::invalid_argument(
+          fmt::format("TetBody: positions have size {}, expected 3·{} = {}", x.size(), rest.size(), 3 * rest.size()));
+  }
+
+  Matrix3d deformation_gradient(const Eigen::VectorXd& x, std::int32_t t) const {
+    const auto& v = tets[t];
+    const Vector3d x0 = x.segment<3>(3 * v[0]);
+    Matrix3d ds;
+    for (int i = 0; i < 3; ++i) ds.col(i) = x.segment<3>(3 * v[i + 1]) - x0;
+    return ds * dm_inv[t];
+  }
+
+  /// θ_τ and R_τ for every tet.
+  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Rs, std::vector<Matrix3d>& Fs,
+                     std::vector<Vector3d>& sig) const {
+    Rs.resize(tets.size());
+    Fs.resize(tets.size());
+    sig.resize(tets.size());
+    for (std::int32_t t = 0; t < m(); ++t) {
+      Fs[t] = deformation_gradient(x, t);
+      Polar p = polar_decomposition(Fs[t]);
+      Rs[t] = p.R;
+      sig[t] = p.sigma;
+    }
+  }
+
+  /// θ̄_n from θ_τ.
+  std::vector<double> nodal_theta(const std::vector<Vector3d>& sig) const {
+    std::vector<double> th(rest.size(), 0.0);
+    for (std::int32_t t = 0; t < m(); ++t) {
+      const double w = rest_volume[t] / 4 * (sig[t].sum() - 3);
+      for (int a = 0; a < 4; ++a) th[tets[t][a]] += w;
+    }
+    for (std::int32_t v = 0; v < n(); ++v)
+      if (lumped[v] > 0) th[v] /= lumped[v];
+    return th;
+  }
+
+  void forces(const std::vector<Matrix3d>& Rs, const std::vector<Matrix3d>& Fs, const std::vector<Vector3d>& sig,
+              Eigen::VectorXd& g) const {
+    g.setZero(3 * static_cast<Eigen::Index>(rest.size()));
+    std::vector<double> th;
+    if (nodal) th = nodal_theta(sig);
+    for (std::int32_t t = 0; t < m(); ++t) {
+      const auto& v = tets[t];
+      const double theta = sig[t].sum() - 3;
+      double c;  // coefficient of R in P
+      if (nodal) {
+        const double p = kappa * 0.25 * (th[v[0]] + th[v[1]] + th[v[2]] + th[v[3]]);
+        c = p - 2 * mu / 3 * theta;
+      } else {
+        c = lambda * theta;
+      }
+      const Matrix3d P = 2 * mu * (Fs[t] - Rs[t]) + c * Rs[t];
+      const Matrix3d H = rest_volume[t] * P * dm_inv[t].transpose();
+      g.segment<3>(3 * v[0]) -= H.col(0) + H.col(1) + H.col(2);
+      for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H.col(i);
+    }
+  }
+
+  void assemble(const std::vector<Matrix3d>& Rs, Eigen::SparseMatrix<double>& K) const {
+    bool same = K.rows() == pattern.rows() && K.cols() == pattern.cols() && K.isCompressed() &&
+                K.nonZeros() == pattern.nonZeros();
+    if (same) {
+      same = std::equal(K.outerIndexPtr(), K.outerIndexPtr() + K.outerSize() + 1, pattern.outerIndexPtr()) &&
+             std::equal(K.innerIndexPtr(), K.innerIndexPtr() + K.nonZeros(), pattern.innerIndexPtr());
+    }
+    if (same) {
+      std::fill(K.valuePtr(), K.valuePtr() + K.nonZeros(), 0.0);
+    } else {
+      K = pattern;
+    }
+    double* val = K.valuePtr();
+    const double cvol = nodal ? -2 * mu / 3 : lambda;
+    for (std::int32_t t = 0; t < m(); ++t) {
+      std::array<Vector3d, 4> mr;
+      for (int a = 0; a < 4; ++a) mr[a] = Rs[t] * grad_n[t][a];
+      const double V = rest_volume[t];
+      const StorageIndex* off = &tet_offsets[static_cast<std::size_t>(t) * 48];
+      for (int a = 0; a < 4; ++a) {
+        for (int b = 0; b < 4; ++b) {
+          // block(r, c) = V [μ (m_a·m_b) δ_rc + μ m_b[r] m_a[c] + cvol m_a[r] m_b[c]]
+          const double d = V * mu * mr[a].dot(mr[b]);
+          for (int c = 0; c < 3; ++c) {
+            double* col = val + off[(a * 4 + b) * 3 + c];
+            const double sb = V * mu * mr[a][c], sa = V * cvol * mr[b][c];
+            for (int r = 0; r < 3; ++r) col[r] += sb * mr[b][r] + sa * mr[a][r];
+            col[c] += d;
+          }
+        }
+      }
+    }
+    if (!nodal) return;
+    // Σ_n κ V_n w_n w_nᵀ, w_n[v] = Σ_{τ∋n} (V_τ/4) R_τ n_a / V_n over the star of n.
+    std::vector<Vector3d> w;
+    for (std::int32_t nd = 0; nd < n(); ++nd) {
+      if (lumped[nd] <= 0) continue;
+      const std::int32_t s0 = star_ptr[nd], ns = star_ptr[nd + 1] - s0;
+      w.assign(static_cast<std::size_t>(ns), Vector3d::Zero());
+      for (std::int32_t k = inc_ptr[nd]; k < inc_ptr[nd + 1]; ++k) {
+        const std::int32_t t = inc_tet[k];
+        const double s = rest_volume[t] / (4 * lumped[nd]);
+        for (int a = 0; a < 4; ++a) w[inc_local[k][a]] += s * (Rs[t] * grad_n[t][a]);
+      }
+      const double cn = kappa * lumped[nd];
+      const StorageIndex* off = &node_offsets[node_off_ptr[nd]];
+      for (std::int32_t i = 0; i < ns; ++i) {
+        for (std::int32_t j = 0; j < ns; ++j) {
+          for (int c = 0; c < 3; ++c) {
+            double* col = val + off[(i * ns + j) * 3 + c];
+            const double s = cn * w[j][c];
+            for (int r = 0; r < 3; ++r) col[r] += s * w[i][r];
+          }
+        }
+      }
+    }
+  }
+};
+
+TetBody::TetBody(std::vector<Eigen::Vector3d> rest_vertices, std::vector<std::array<std::int32_t, 4>> tetrahedra,
+                 const BodyMaterial& material) {
+  material.validate();
+  auto impl = std::make_shared<Impl>();
+  Impl& I = *impl;
+  I.rest = std::move(rest_vertices);
+  I.tets = std::move(tetrahedra);
+  I.material = material;
+  I.mu = material.lame_mu();
+  I.lambda = material.lame_lambda();
+  I.kappa = I.lambda + 2 * I.mu / 3;
+  I.nodal = material.average_nodal_pressure;
+  const std::int32_t n = I.n(), m = I.m();
+  if (I.rest.size() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max() / 3))
+    throw InputError(fmt::format("body mesh: {} vertices is too many", I.rest.size()));
+  for (std::int32_t v = 0; v < n; ++v)
+    if (!I.rest[v].allFinite())
+      throw InputError(fmt::format("body mesh: vertex {} has a non-finite coordinate ({}, {}, {})", v, I.rest[v].x(),
+                                   I.rest[v].y(), I.rest[v].z()));
+
+  I.dm_inv.resize(m);
+  I.rest_volume.resize(m);
+  I.grad_n.resize(m);
+  I.lumped.assign(n, 0.0);
+  for (std::int32_t t = 0; t < m; ++t) {
+    const auto& v = I.tets[t];
+    for (int a = 0; a < 4; ++a)
+      if (v[a] < 0 || v[a] >= n)
+        throw InputError(fmt::format("body mesh: tetrahedron {} (vertices {} {} {} {}) refers to vertex {}, "
+                                     "outside [0, {})",
+                                     t, v[0], v[1], v[2], v[3], v[a], n));
+    Matrix3d dm;
+    for (int i = 0; i < 3; ++i) dm.col(i) = I.rest[v[i + 1]] - I.rest[v[0]];
+    double longest = 0;
+    for (int a = 0; a < 4; ++a)
+      for (int b = a + 1; b < 4; ++b) longest = std::max(longest, (I.rest[v[a]] - I.rest[v[b]]).norm());
+    const double det = dm.determinant();
+    const double limit = 1e-12 * longest * longest * longest;
+    if (!(std::abs(det) > limit))
+      throw InputError(fmt::format("body mesh: tetrahedron {} (vertices {} {} {} {}) is degenerate: volume {:.3g} µm³ "
+                                   "(|6V| must be > 1e-12·ℓ³ = {:.3g} µm³, ℓ = {:.3g} µm its longest edge)",
+                                   t, v[0], v[1], v[2], v[3], det / 6, limit, longest));
+    if (det < 0)
+      throw InputError(fmt::format("body mesh: tetrahedron {} (vertices {} {} {} {}) is negatively oriented: "
+                                   "volume {:.3g} µm³ (must be > 0; swap two vertices)",
+                                   t, v[0], v[1], v[2], v[3], det / 6));
+    I.dm_inv[t] = dm.inverse();
+    I.rest_volume[t] = det / 6;
+    for (int a = 0; a < 3; ++a) I.grad_n[t][a + 1] = I.dm_inv[t].row(a).transpose();
+    I.grad_n[t][0] = -(I.grad_n[t][1] + I.grad_n[t][2] + I.grad_n[t][3]);
+    for (int a = 0; a < 4; ++a) I.lumped[v[a]] += I.rest_volume[t] / 4;
+  }
+
+  // 1-ring (vertices sharing a tet, plus the vertex itself), sorted.
+  std::vector<std::vector<std::int32_t>> ring(n);
+  for (std::int32_t v = 0; v < n; ++v) ring[v].push_back(v);
+  for (const auto& tv : I.tets)
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b) ring[tv[a]].push_back(tv[b]);
+  for (auto& r : ring) {
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
+  }
+  // Column neighbours of the pattern: the 1-ring, or the union of the 1-rings of the 1-ring.
+  std::vector<std::vector<std::int32_t>> cols;
+  if (I.nodal) {
+    cols.resize(n);
+    for (std::int32_t v = 0; v < n; ++v) {
+      for (std::int32_t u : ring[v]) cols[v].insert(cols[v].end(), ring[u].begin(), ring[u].end());
+      std::sort(cols[v].begin(), cols[v].end());
+      cols[v].erase(std::unique(cols[v].begin(), cols[v].end()), cols[v].end());
+    }
+  }
+  const auto& nb = I.nodal ? cols : ring;
+  std::size_t nnz = 0;
+  for (const auto& r : nb) nnz += 9 * r.size();
+  if (nnz > static_cast<std::size_t>(std::numeric_limits<StorageIndex>::max()))
+    throw InputError(fmt::format("body mesh: stiffness would have {} entries, too many", nnz));
+  {
+    Eigen::SparseMatrix<double> P(3 * n, 3 * n);
+    P.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+    StorageIndex* outer = P.outerIndexPtr();
+    StorageIndex* inner = P.innerIndexPtr();
+    StorageIndex pos = 0;
+    for (std::int32_t v = 0; v < n; ++v)
+      for (int c = 0; c < 3; ++c) {
+        outer[3 * v + c] = pos;
+        for (std::int32_t u : nb[v])
+          for (int r = 0; r < 3; ++r) inner[pos++] = 3 * u + r;
+      }
+    outer[3 * n] = pos;
+    std::fill(P.valuePtr(), P.valuePtr() + nnz, 0.0);
+    I.pattern = std::move(P);
+  }
+  // Offset of entry (row 3u, column 3v + c).
+  auto offset = [&](std::int32_t u, std::int32_t v, int c) {
+    const auto& r = nb[v];
+    const auto it = std::lower_bound(r.begin(), r.end(), u);
+    return static_cast<StorageIndex>(I.pattern.outerIndexPtr()[3 * v + c] + 3 * (it - r.begin()));
+  };
+  I.tet_offsets.resize(static_cast<std::size_t>(m) * 48);
+  for (std::int32_t t = 0; t < m; ++t)
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b)
+        for (int c = 0; c < 3; ++c)
+          I.tet_offsets[((static_cast<std::size_t>(t) * 4 + a) * 4 + b) * 3 + c] = offset(I.tets[t][a], I.tets[t][b], c);
+
+  if (I.nodal) {
+    I.star_ptr.assign(1, 0);
+    for (std::int32_t v = 0; v < n; ++v) {
+      I.star.insert(I.star.end(), ring[v].begin(), ring[v].end());
+      I.star_ptr.push_back(static_cast<std::int32_t>(I.star.size()));
+    }
+    std::vector<std::int32_t> count(n + 1, 0);
+    for (const auto& tv : I.tets)
+      for (int a = 0; a < 4; ++a) ++count[tv[a] + 1];
+    for (std::int32_t v = 0; v < n; ++v) count[v + 1] += count[v];
+    I.inc_ptr = count;
+    I.inc_tet.resize(static_cast<std::size_t>(m) * 4);
+    I.inc_local.resize(static_cast<std::size_t>(m) * 4);
+    std::vector<std::int32_t> fill(count.begin(), count.end() - 1);
+    for (std::int32_t t = 0; t < m; ++t)
+      for (int b = 0; b < 4; ++b) {
+        const std::int32_t nd = I.tets[t][b];
+        const std::int32_t k = fill[nd]++;
+        I.inc_tet[k] = t;
+        for (int a = 0; a < 4; ++a) {
+          const auto first = I.star.begin() + I.star_ptr[nd], last = I.star.begin() + I.star_ptr[nd + 1];
+          I.inc_local[k][a] = static_cast<std::int32_t>(std::lower_bound(first, last, I.tets[t][a]) - first);
+        }
+      }
+    I.node_off_ptr.assign(1, 0);
+    for (std::int32_t nd = 0; nd < n; ++nd) {
+      const std::int32_t s0 = I.star_ptr[nd], ns = I.star_ptr[nd + 1] - s0;
+      for (std::int32_t i = 0; i < ns; ++i)
+        for (std::int32_t j = 0; j < ns; ++j)
+          for (int c = 0; c < 3; ++c) I.node_offsets.push_back(offset(I.star[s0 + i], I.star[s0 + j], c));
+      I.node_off_ptr.push_back(static_cast<std::int64_t>(I.node_offsets.size()));
+    }
+  }
+  impl_ = std::move(impl);
+}
+
+std::int32_t TetBody::vertex_count() const { return impl_->n(); }
+std::int32_t TetBody::tetrahedron_count() const { return impl_->m(); }
+const std::vector<Eigen::Vector3d>& TetBody::rest_vertices() const { return impl_->rest; }
+const std::vector<std::array<std::int32_t, 4>>& TetBody::tetrahedra() const { return impl_->tets; }
+const std::vector<double>& TetBody::lumped_volume_um3() const { return impl_->lumped; }
+const BodyMaterial& TetBody::material() const { return impl_->material; }
+
+Eigen::VectorXd TetBody::rest_positions() const {
+  Eigen::VectorXd x(3 * static_cast<Eigen::Index>(impl_->rest.size()));
+  for (std::size_t v = 0; v < impl_->rest.size(); ++v) x.segment<3>(3 * static_cast<Eigen::Index>(v)) = impl_->rest[v];
+  return x;
+}
+
+double TetBody::rest_volume(std::int32_t t) const {
+  if (t < 0 || t >= impl_->m()) throw std::out_of_range(fmt::format("TetBody: tetrahedron {} out of range", t));
+  return impl_->rest_volume[t];
+}
+
+double TetBody::energy(const Eigen::VectorXd& x) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  const double mu = I.mu;
+  double e = 0;
+  std::vector<Vector3d> sig(I.tets.size());
+  for (std::int32_t t = 0; t < I.m(); ++t) {
+    sig[t] = polar_decomposition(I.deformation_gradient(x, t)).sigma;
+    const double theta = sig[t].sum() - 3;
+    const double dev2 = (sig[t] - Vector3d::Ones()).squaredNorm();  // ‖F − R‖² = Σ (σ̂ − 1)²
+    if (I.nodal)
+      e += I.rest_volume[t] * mu * (dev2 - theta * theta / 3);
+    else
+      e += I.rest_volume[t] * (mu * dev2 + 0.5 * I.lambda * theta * theta);
+  }
+  if (I.nodal) {
+    const std::vector<double> th = I.nodal_theta(sig);
+    for (std::int32_t v = 0; v < I.n(); ++v) e += I.lumped[v] * 0.5 * I.kappa * th[v] * th[v];
+  }
+  return e;
+}
+
+void TetBody::internal_forces(const Eigen::VectorXd& x, Eigen::VectorXd& g) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  std::vector<Matrix3d> Rs, Fs;
+  std::vector<Vector3d> sig;
+  I.decompose_all(x, Rs, Fs, sig);
+  I.forces(Rs, Fs, sig, g);
+}
+
+void TetBody::stiffness(const Eigen::VectorXd& x, Eigen::SparseMatrix<double>& K) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  std::vector<Matrix3d> Rs(I.tets.size());
+  for (std::int32_t t = 0; t < I.m(); ++t) Rs[t] = polar_decomposition(I.deformation_gradient(x, t)).R;
+  I.assemble(Rs, K);
+}
+
+void TetBody::internal_forces_and_stiffness(const Eigen::VectorXd& x, Eigen::VectorXd& g,
+                                            Eigen::SparseMatrix<double>& K) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  std::vector<Matrix3d> Rs, Fs;
+  std::vector<Vector3d> sig;
+  I.decompose_all(x, Rs, Fs, sig);
+  I.forces(Rs, Fs, sig, g);
+  I.assemble(Rs, K);
+}
+
+Eigen::Matrix3d TetBody::rotation(const Eigen::VectorXd& x, std::int32_t t) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  if (t < 0 || t >= I.m()) throw std::out_of_range(fmt::format("TetBody: tetrahedron {} out of range", t));
+  return polar_decomposition(I.deformation_gradient(x, t)).R;
+}
+
+std::int32_t TetBody::inverted_count(const Eigen::VectorXd& x) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  std::int32_t count = 0;
+  for (std::int32_t t = 0; t < I.m(); ++t)
+    if (I.deformation_gradient(x, t).determinant() <= 0) ++count;
+  return count;
+}
+
+double TetBody::volume(const Eigen::VectorXd& x, std::int32_t t) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  if (t < 0 || t >= I.m()) throw std::out_of_range(fmt::format("TetBody: tetrahedron {} out of range", t));
+  const auto& v = I.tets[t];
+  const Vector3d x0 = x.segment<3>(3 * v[0]);
+  Matrix3d ds;
+  for (int i = 0; i < 3; ++i) ds.col(i) = x.segment<3>(3 * v[i + 1]) - x0;
+  return ds.determinant() / 6;
+}
+
+}  // namespace filogen::deformation
