@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -22,13 +23,16 @@ using Eigen::Matrix3d;
 using Eigen::Vector3d;
 using StorageIndex = Eigen::SparseMatrix<double>::StorageIndex;
 
-/// Polar decomposition of one deformation gradient with inversion handling.
+/// Polar decomposition F = R S of one deformation gradient with inversion handling, and the two
+/// invariants the energy needs.
 struct Polar {
-  Matrix3d R;       ///< proper rotation
-  Vector3d sigma;   ///< signed singular values (the smallest negated for an inverted element)
+  Matrix3d R;          ///< proper rotation
+  double theta = 0;    ///< tr(RᵀF − I) = Σ σ̂ − 3
+  double dev2 = 0;     ///< ‖F − R‖²_F = Σ (σ̂ − 1)²
 };
 
-Polar polar_decomposition(const Matrix3d& F) {
+/// Through the SVD (any F; the inverted case of Irving–Teran–Fedkiw).
+Polar polar_svd(const Matrix3d& F) {
   Eigen::JacobiSVD<Matrix3d, Eigen::NoQRPreconditioner> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Matrix3d U = svd.matrixU();
   const Matrix3d& V = svd.matrixV();
@@ -37,7 +41,43 @@ Polar polar_decomposition(const Matrix3d& F) {
     U.col(2) = -U.col(2);
     sigma(2) = -sigma(2);
   }
-  return {U * V.transpose(), sigma};
+  return {U * V.transpose(), sigma.sum() - 3, (sigma - Vector3d::Ones()).squaredNorm()};
+}
+
+/// Cofactor matrix: X⁻ᵀ = cof(X) / det X.
+Matrix3d cofactor(const Matrix3d& X) {
+  Matrix3d C;
+  C.col(0) = X.col(1).cross(X.col(2));
+  C.col(1) = X.col(2).cross(X.col(0));
+  C.col(2) = X.col(0).cross(X.col(1));
+  // Column i of det·X⁻ᵀ is row i of det·X⁻¹: the cross product of the other two columns.
+  return C;
+}
+
+/// For det F > 0 the polar rotation is unique; Higham's Newton iteration X ← ½(γX + X⁻ᵀ/γ) with
+/// determinant scaling γ = |det X|^(−1/3) converges quadratically and is ~5× cheaper than the SVD.
+/// Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
+Polar polar_decomposition(const Matrix3d& F) {
+  const Matrix3d C0 = cofactor(F);
+  const double det0 = F.col(0).dot(C0.col(0));
+  if (!(det0 > 0)) return polar_svd(F);
+  Matrix3d X = F;
+  Matrix3d C = C0;
+  double det = det0;
+  for (int it = 0; it < 30; ++it) {
+    const double gamma = 1 / std::cbrt(det);
+    const Matrix3d Xn = 0.5 * (gamma * X + C / (gamma * det));
+    const double change = (Xn - X).lpNorm<Eigen::Infinity>();
+    X = Xn;
+    if (change < 1e-9) {
+      // Quadratic convergence: the error of X is now far below 1e-15.
+      const Matrix3d S = X.transpose() * F;
+      return {X, S.trace() - 3, (F - X).squaredNorm()};
+    }
+    C = cofactor(X);
+    det = X.col(0).dot(C.col(0));
+  }
+  return polar_svd(F);
 }
 
 }  // namespace
@@ -98,25 +138,21 @@ struct TetBody::Impl {
     return ds * dm_inv[t];
   }
 
-  /// θ_τ and R_τ for every tet.
-  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Rs, std::vector<Matrix3d>& Fs,
-                     std::vector<Vector3d>& sig) const {
-    Rs.resize(tets.size());
+  /// F_τ and its polar decomposition for every tet.
+  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol) const {
     Fs.resize(tets.size());
-    sig.resize(tets.size());
+    pol.resize(tets.size());
     for (std::int32_t t = 0; t < m(); ++t) {
       Fs[t] = deformation_gradient(x, t);
-      Polar p = polar_decomposition(Fs[t]);
-      Rs[t] = p.R;
-      sig[t] = p.sigma;
+      pol[t] = polar_decomposition(Fs[t]);
     }
   }
 
   /// θ̄_n from θ_τ.
-  std::vector<double> nodal_theta(const std::vector<Vector3d>& sig) const {
+  std::vector<double> nodal_theta(const std::vector<Polar>& pol) const {
     std::vector<double> th(rest.size(), 0.0);
     for (std::int32_t t = 0; t < m(); ++t) {
-      const double w = rest_volume[t] / 4 * (sig[t].sum() - 3);
+      const double w = rest_volume[t] / 4 * pol[t].theta;
       for (int a = 0; a < 4; ++a) th[tets[t][a]] += w;
     }
     for (std::int32_t v = 0; v < n(); ++v)
@@ -124,14 +160,14 @@ struct TetBody::Impl {
     return th;
   }
 
-  void forces(const std::vector<Matrix3d>& Rs, const std::vector<Matrix3d>& Fs, const std::vector<Vector3d>& sig,
-              Eigen::VectorXd& g) const {
+  void forces(const std::vector<Matrix3d>& Fs, const std::vector<Polar>& pol, Eigen::VectorXd& g) const {
     g.setZero(3 * static_cast<Eigen::Index>(rest.size()));
     std::vector<double> th;
-    if (nodal) th = nodal_theta(sig);
+    if (nodal) th = nodal_theta(pol);
     for (std::int32_t t = 0; t < m(); ++t) {
       const auto& v = tets[t];
-      const double theta = sig[t].sum() - 3;
+      const double theta = pol[t].theta;
+      const Matrix3d& R = pol[t].R;
       double c;  // coefficient of R in P
       if (nodal) {
         const double p = kappa * 0.25 * (th[v[0]] + th[v[1]] + th[v[2]] + th[v[3]]);
@@ -139,14 +175,14 @@ struct TetBody::Impl {
       } else {
         c = lambda * theta;
       }
-      const Matrix3d P = 2 * mu * (Fs[t] - Rs[t]) + c * Rs[t];
+      const Matrix3d P = 2 * mu * (Fs[t] - R) + c * R;
       const Matrix3d H = rest_volume[t] * P * dm_inv[t].transpose();
       g.segment<3>(3 * v[0]) -= H.col(0) + H.col(1) + H.col(2);
       for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H.col(i);
     }
   }
 
-  void assemble(const std::vector<Matrix3d>& Rs, Eigen::SparseMatrix<double>& K) const {
+  void assemble(const std::vector<Polar>& pol, Eigen::SparseMatrix<double>& K) const {
     bool same = K.rows() == pattern.rows() && K.cols() == pattern.cols() && K.isCompressed() &&
                 K.nonZeros() == pattern.nonZeros();
     if (same) {
@@ -162,7 +198,7 @@ struct TetBody::Impl {
     const double cvol = nodal ? -2 * mu / 3 : lambda;
     for (std::int32_t t = 0; t < m(); ++t) {
       std::array<Vector3d, 4> mr;
-      for (int a = 0; a < 4; ++a) mr[a] = Rs[t] * grad_n[t][a];
+      for (int a = 0; a < 4; ++a) mr[a] = pol[t].R * grad_n[t][a];
       const double V = rest_volume[t];
       const StorageIndex* off = &tet_offsets[static_cast<std::size_t>(t) * 48];
       for (int a = 0; a < 4; ++a) {
@@ -188,7 +224,7 @@ struct TetBody::Impl {
       for (std::int32_t k = inc_ptr[nd]; k < inc_ptr[nd + 1]; ++k) {
         const std::int32_t t = inc_tet[k];
         const double s = rest_volume[t] / (4 * lumped[nd]);
-        for (int a = 0; a < 4; ++a) w[inc_local[k][a]] += s * (Rs[t] * grad_n[t][a]);
+        for (int a = 0; a < 4; ++a) w[inc_local[k][a]] += s * (pol[t].R * grad_n[t][a]);
       }
       const double cn = kappa * lumped[nd];
       const StorageIndex* off = &node_offsets[node_off_ptr[nd]];
@@ -371,18 +407,18 @@ double TetBody::energy(const Eigen::VectorXd& x) const {
   I.check_x(x);
   const double mu = I.mu;
   double e = 0;
-  std::vector<Vector3d> sig(I.tets.size());
+  std::vector<Polar> pol(I.tets.size());
   for (std::int32_t t = 0; t < I.m(); ++t) {
-    sig[t] = polar_decomposition(I.deformation_gradient(x, t)).sigma;
-    const double theta = sig[t].sum() - 3;
-    const double dev2 = (sig[t] - Vector3d::Ones()).squaredNorm();  // ‖F − R‖² = Σ (σ̂ − 1)²
+    pol[t] = polar_decomposition(I.deformation_gradient(x, t));
+    const double theta = pol[t].theta;
+    const double dev2 = pol[t].dev2;
     if (I.nodal)
       e += I.rest_volume[t] * mu * (dev2 - theta * theta / 3);
     else
       e += I.rest_volume[t] * (mu * dev2 + 0.5 * I.lambda * theta * theta);
   }
   if (I.nodal) {
-    const std::vector<double> th = I.nodal_theta(sig);
+    const std::vector<double> th = I.nodal_theta(pol);
     for (std::int32_t v = 0; v < I.n(); ++v) e += I.lumped[v] * 0.5 * I.kappa * th[v] * th[v];
   }
   return e;
@@ -391,29 +427,29 @@ double TetBody::energy(const Eigen::VectorXd& x) const {
 void TetBody::internal_forces(const Eigen::VectorXd& x, Eigen::VectorXd& g) const {
   const Impl& I = *impl_;
   I.check_x(x);
-  std::vector<Matrix3d> Rs, Fs;
-  std::vector<Vector3d> sig;
-  I.decompose_all(x, Rs, Fs, sig);
-  I.forces(Rs, Fs, sig, g);
+  std::vector<Matrix3d> Fs;
+  std::vector<Polar> pol;
+  I.decompose_all(x, Fs, pol);
+  I.forces(Fs, pol, g);
 }
 
 void TetBody::stiffness(const Eigen::VectorXd& x, Eigen::SparseMatrix<double>& K) const {
   const Impl& I = *impl_;
   I.check_x(x);
-  std::vector<Matrix3d> Rs(I.tets.size());
-  for (std::int32_t t = 0; t < I.m(); ++t) Rs[t] = polar_decomposition(I.deformation_gradient(x, t)).R;
-  I.assemble(Rs, K);
+  std::vector<Polar> pol(I.tets.size());
+  for (std::int32_t t = 0; t < I.m(); ++t) pol[t] = polar_decomposition(I.deformation_gradient(x, t));
+  I.assemble(pol, K);
 }
 
 void TetBody::internal_forces_and_stiffness(const Eigen::VectorXd& x, Eigen::VectorXd& g,
                                             Eigen::SparseMatrix<double>& K) const {
   const Impl& I = *impl_;
   I.check_x(x);
-  std::vector<Matrix3d> Rs, Fs;
-  std::vector<Vector3d> sig;
-  I.decompose_all(x, Rs, Fs, sig);
-  I.forces(Rs, Fs, sig, g);
-  I.assemble(Rs, K);
+  std::vector<Matrix3d> Fs;
+  std::vector<Polar> pol;
+  I.decompose_all(x, Fs, pol);
+  I.forces(Fs, pol, g);
+  I.assemble(pol, K);
 }
 
 Eigen::Matrix3d TetBody::rotation(const Eigen::VectorXd& x, std::int32_t t) const {

@@ -215,8 +215,9 @@ TEST_P(TetBodyMaterials, ForcesMatchFiniteDifferencesOfEnergy) {
 }
 
 // 4. The stiffness against differences of the gradient: exact at a rigid motion; at 1 % strain
-//    the missing dR/dx term gives an O(strain) error (measured 6e-3 for the plain material and
-//    8e-3 with nodal averaging on this mesh and seed).
+//    the missing dR/dx term gives an O(strain) error (measured 6.2e-4 for the per-tet material and
+//    1.4e-3 with nodal averaging on this mesh and seed; the rigid case gives ~1e-10, the
+//    finite-difference error itself).
 TEST_P(TetBodyMaterials, StiffnessMatchesFiniteDifferencesOfForces) {
   const BodyMaterial m = material(0.4, GetParam());
   const TetBody body = box_body(3, m);
@@ -420,10 +421,12 @@ TEST(TetBody, RotationEqualsTheRigidRotation) {
 // 8. Volumetric locking of linear tetrahedra: a 10 × 1 × 1 µm cantilever (40 × 4 × 4 cubes, 6 tets
 //    each), clamped at x = 0, tip shear load F, linear static solve with K at rest, tip deflection
 //    against Timoshenko δ = FL³/(3EI) + FL/(κGA) (κ = 10(1+ν)/(12+11ν), square section).
-//    Measured δ_FEM/δ_beam (per tet | nodal-averaged volumetric strain):
-//      ν = 0.3:   0.695 | 0.949      ν = 0.45:  0.552 | 0.941
-//      ν = 0.49:  0.272 | 0.938      ν = 0.499: 0.046 | 0.937
-//    (filled in from the test output; see the printed table).
+//    Measured δ_FEM/δ_beam (per-tet volumetric strain | nodal-averaged, average_nodal_pressure):
+//      ν = 0.3:   0.787 | 0.877      ν = 0.45:  0.598 | 0.849
+//      ν = 0.49:  0.288 | 0.831      ν = 0.499: 0.053 | 0.817
+//    Per-tet linear tetrahedra lock as ν → 0.5 (stiffer by 19× at 0.499); nodal averaging stays
+//    within 7 % of its ν = 0.3 value. Part of the remaining gap to 1 is the coarse section (4 × 4
+//    cubes) and the fully clamped root (which also blocks the Poisson contraction there).
 TEST(TetBody, CantileverLockingReport) {
   const int nx = 40, ny = 4, nz = 4;
   const double L = 10, E = 1000, F = 1e-2;

@@ -2,6 +2,7 @@
 // Test fixtures: structured tetrahedral meshes of a box (consistently, positively oriented).
 #pragma once
 #include <Eigen/Core>
+#include <Eigen/LU>
 
 #include <array>
 #include <cstdint>
