@@ -12,6 +12,7 @@
 #include <iostream>
 #include <numbers>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -326,6 +327,39 @@ TEST(TetBody, InvertedTetHasProperRotationAndIsRecovered) {
   std::cout << "single tet un-inverted after " << steps << " gradient steps\n";
   EXPECT_EQ(body.inverted_count(x), 0);
   EXPECT_GT(body.volume(x, 0), 0);
+}
+
+// The polar rotation and the energy of one tet with D_m = I (so F = D_s) against independent
+// SVD-based values, for well- and ill-conditioned F, and analytic values for inverted F.
+TEST(TetBody, PolarDecompositionMatchesSvdAndInvertedAnalyticEnergy) {
+  const BodyMaterial m = material(0.4);
+  const std::vector<Vector3d> rest = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  const TetBody body(rest, {{0, 1, 2, 3}}, m);
+  auto positions = [](const Matrix3d& F) {
+    VectorXd x = VectorXd::Zero(12);
+    for (int i = 0; i < 3; ++i) x.segment<3>(3 * (i + 1)) = F.col(i);
+    return x;
+  };
+  std::mt19937 rng(21);
+  for (const Vector3d& s : {Vector3d(1.1, 0.9, 1.0), Vector3d(3, 1, 1e-6), Vector3d(1e3, 1, 1e-3),
+                            Vector3d(1, 1, 1), Vector3d(2, 2, 0.5)}) {
+    const Matrix3d Q = random_rotation(rng), W = random_rotation(rng);
+    const Matrix3d F = Q * s.asDiagonal() * W.transpose();  // R = Q Wᵀ
+    const VectorXd x = positions(F);
+    EXPECT_LT((body.rotation(x, 0) - Q * W.transpose()).cwiseAbs().maxCoeff(), 1e-10) << s.transpose();
+    EXPECT_NEAR(body.energy(x), psi(F, m) / 6, 1e-12 * (psi(F, m) + m.lame_mu()));  // μ: scale at F = R
+  }
+  // Inverted: F = Q diag(1.2, 0.9, −0.3) Wᵀ has σ̂ = (1.2, 0.9, −0.3) and R = Q Wᵀ.
+  const Matrix3d Q = random_rotation(rng), W = random_rotation(rng);
+  const Matrix3d F = Q * Vector3d(1.2, 0.9, -0.3).asDiagonal() * W.transpose();
+  const VectorXd x = positions(F);
+  EXPECT_EQ(body.inverted_count(x), 1);
+  EXPECT_LT((body.rotation(x, 0) - Q * W.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+  const double tr = 1.2 + 0.9 - 0.3 - 3;
+  const double psi_inv = m.lame_mu() * (0.2 * 0.2 + 0.1 * 0.1 + 1.3 * 1.3) + 0.5 * m.lame_lambda() * tr * tr;
+  EXPECT_NEAR(body.energy(x), psi_inv / 6, 1e-12 * psi_inv);
+  // Positions of the wrong size are a programming error.
+  EXPECT_THROW(body.energy(VectorXd::Zero(11)), std::invalid_argument);
 }
 
 TEST(TetBody, InvertedMeshIsRecoveredByStaticSteps) {
