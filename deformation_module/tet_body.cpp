@@ -32,6 +32,9 @@ struct Polar {
 };
 
 /// Through the SVD (any F; the inverted case of Irving–Teran–Fedkiw).
+// GCC 12 reports a false -Wmaybe-uninitialized inside Eigen 3.4's 3×3 JacobiSVD.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 Polar polar_svd(const Matrix3d& F) {
   Eigen::JacobiSVD<Matrix3d, Eigen::NoQRPreconditioner> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Matrix3d U = svd.matrixU();
@@ -43,6 +46,7 @@ Polar polar_svd(const Matrix3d& F) {
   }
   return {U * V.transpose(), sigma.sum() - 3, (sigma - Vector3d::Ones()).squaredNorm()};
 }
+#pragma GCC diagnostic pop
 
 /// Cofactor matrix: X⁻ᵀ = cof(X) / det X.
 Matrix3d cofactor(const Matrix3d& X) {
