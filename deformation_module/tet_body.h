@@ -13,7 +13,11 @@
 //   θ = tr(S − I) = Σ σ̂_i − 3 (linearised volume change),
 //   Ψ = μ‖F − R‖²_F + (λ/2) θ²  [pN/µm²],  P = ∂Ψ/∂F = 2μ(F − R) + λ θ R,
 //   gradients [g1 g2 g3] = V_τ P D_m⁻ᵀ, g0 = −(g1 + g2 + g3),
-// with the Lamé constants μ = E/(2(1+ν)), λ = Eν/((1+ν)(1−2ν)).
+// with the Lamé constants μ = E/(2(1+ν)), λ = Eν/((1+ν)(1−2ν)). For det F > 0 (where the polar
+// rotation is unique) R is computed by Higham's determinant-scaled Newton iteration
+// X ← ½(γX + X⁻ᵀ/γ), converged to rounding; the SVD is used only for det F ≤ 0. Energy and
+// gradient use the invariants ‖F − R‖² = Σ(σ̂_i − 1)² and θ, so an inverted element has finite
+// energy, and its forces push it back through inversion.
 // Rest shape-function gradients n_a = ∇N_a (rows of D_m⁻¹; n0 = −n1 − n2 − n3) give the linear
 // stiffness blocks K0_ab = V_τ [μ (n_a·n_b) I + μ n_b n_aᵀ + λ n_a n_bᵀ] (= V Bᵀ C B), and the
 // corotated blocks R K0_ab Rᵀ use m_a = R n_a in place of n_a.
@@ -24,6 +28,8 @@
 //   E = Σ_τ V_τ μ (‖F − R‖² − θ_τ²/3) + Σ_n V_n (κ/2) θ̄_n²,  κ = λ + 2μ/3 (bulk modulus),
 //   V_n = Σ_{τ∋n} V_τ/4 (lumped volume),  θ̄_n = Σ_{τ∋n} (V_τ/4) θ_τ / V_n,
 // whose exact gradient is the one above with λθ_τ replaced by p_τ − (2μ/3)θ_τ, p_τ = κ·mean_{n∈τ} θ̄_n.
+// Its stiffness: per tet the blocks with λ replaced by −2μ/3 (deviatoric), plus Σ_n κ V_n w_n w_nᵀ
+// with w_n = ∂θ̄_n/∂x ≈ Σ_{τ∋n} (V_τ/4V_n) [R_τ n_a at vertex a of τ] (exact at rest and rigid motions).
 // It removes most of the volumetric locking of linear tetrahedra as ν → 0.5 (test
 // TetBody.CantileverLockingReport) at the price of a denser stiffness (vertex pairs two rings apart).
 #pragma once
@@ -57,7 +63,9 @@ class TetBody {
  public:
   /// Throws InputError naming the tetrahedron (index, vertex indices, signed volume) when a rest
   /// tetrahedron is degenerate (|6V| below 1e-12 · ℓ³ of its longest edge) or negatively oriented,
-  /// or when a vertex index is out of range.
+  /// or when a vertex index is out of range; InputError for a non-finite vertex coordinate;
+  /// UsageError from material.validate(). Builds the stiffness pattern once (O(m) memory).
+  /// Vertices in no tetrahedron are allowed (zero gradient, zero lumped volume, a zero diagonal block).
   TetBody(std::vector<Eigen::Vector3d> rest_vertices, std::vector<std::array<std::int32_t, 4>> tetrahedra,
           const BodyMaterial& material);
 

@@ -264,8 +264,13 @@ TEST_P(TetBodyMaterials, StiffnessPatternIsFixedSymmetricAndPositiveSemiDefinite
   EXPECT_LT((D - D.transpose()).norm(), 1e-13 * D.norm());
   const Eigen::VectorXd ev = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(D).eigenvalues();
   EXPECT_GT(ev(0), -1e-12 * ev(ev.size() - 1));
-  // Rigid modes at rest: translations and infinitesimal rotations.
+  // Rigid modes at rest: translations and infinitesimal rotations, and no other zero mode.
   const Eigen::MatrixXd D0 = Eigen::MatrixXd(K1);
+  const Eigen::VectorXd ev0 = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(D0).eigenvalues();
+  const double top = ev0(ev0.size() - 1);
+  EXPECT_LT(std::abs(ev0(5)), 1e-12 * top);
+  EXPECT_GT(ev0(6), 1e-6 * top);
+  std::cout << "rest stiffness: smallest non-rigid eigenvalue / largest = " << ev0(6) / top << "\n";
   for (int k = 0; k < 6; ++k) {
     VectorXd r(3 * body.vertex_count());
     for (int v = 0; v < body.vertex_count(); ++v) {
