@@ -506,3 +506,23 @@ TEST(TetBody, CantileverLockingReport) {
       EXPECT_LT(ratio, 1);
     }
 }
+
+// A vertex in no tetrahedron: zero gradient, zero lumped volume, its diagonal block in the pattern.
+TEST(TetBody, VertexInNoTetrahedronIsInert) {
+  for (bool nodal : {false, true}) {
+    const std::vector<Vector3d> rest = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {5, 5, 5}};
+    const TetBody body(rest, {{0, 1, 2, 3}}, material(0.4, nodal));
+    VectorXd x = body.rest_positions();
+    x(0) = 0.1;
+    x.segment<3>(12) = Vector3d(7, 8, 9);
+    VectorXd g;
+    Eigen::SparseMatrix<double> K;
+    body.internal_forces_and_stiffness(x, g, K);
+    EXPECT_EQ(g.segment<3>(12).norm(), 0.0);
+    EXPECT_GT(g.norm(), 0.0);
+    EXPECT_EQ(body.lumped_volume_um3()[4], 0.0);
+    EXPECT_EQ(K.rows(), 15);
+    EXPECT_EQ(K.nonZeros(), 16 * 9 + 9);
+    EXPECT_EQ(Eigen::MatrixXd(K).bottomRows(3).norm(), 0.0);
+  }
+}
