@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 #include "deformation_module/beam.h"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SparseLU>
 #include <cmath>
 
@@ -9,6 +10,10 @@
 
 namespace filogen::deformation {
 namespace {
+
+/// Forward-difference step of the geometric stiffness, relative to the element length (positions)
+/// or in radians; the exact Jacobian is differenced, so the error is O(step) ≈ 1e-7 relative.
+constexpr double kGeometricStep = 1e-7;
 
 /// Forward-mode dual number with 12 derivatives (the element's DoFs).
 struct Dual {
@@ -234,16 +239,47 @@ void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eige
   g.setZero(dof());
   K = pattern_;
   double* values = K.valuePtr();
-  Eigen::Matrix<double, 7, 1> d;
-  Eigen::Matrix<double, 7, 12> G;
+  Eigen::Matrix<double, 7, 1> d, d_step;
+  Eigen::Matrix<double, 7, 12> G, G_step;
+  BeamState local;  // the element's two nodes, perturbed one DoF at a time
+  local.position.resize(2);
+  local.rotation.resize(2);
   for (std::size_t k = 0; k < elements_.size(); ++k) {
     const auto& e = elements_[k];
     element_kinematics(e, s, d, &G);
     const Eigen::Matrix<double, 7, 7> Kn = natural_stiffness(e, material_);
-    const Eigen::Matrix<double, 12, 1> ge = G.transpose() * (Kn * d);
+    const Eigen::Matrix<double, 7, 1> fl = Kn * d;
+    const Eigen::Matrix<double, 12, 1> ge = G.transpose() * fl;
     g.segment<6>(6 * e.a) += ge.head<6>();
     g.segment<6>(6 * e.b) += ge.tail<6>();
-    const Eigen::Matrix<double, 12, 12> Ke = G.transpose() * Kn * G;
+    Eigen::Matrix<double, 12, 12> Ke = G.transpose() * Kn * G;
+    // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian.
+    BeamElement local_e = e;
+    local_e.a = 0;
+    local_e.b = 1;
+    Eigen::Matrix<double, 12, 12> Kg;
+    for (int j = 0; j < 12; ++j) {
+      local.position[0] = s.position[static_cast<std::size_t>(e.a)];
+      local.position[1] = s.position[static_cast<std::size_t>(e.b)];
+      local.rotation[0] = s.rotation[static_cast<std::size_t>(e.a)];
+      local.rotation[1] = s.rotation[static_cast<std::size_t>(e.b)];
+      const int node = j < 6 ? 0 : 1, c = j % 6;
+      const double eps = kGeometricStep * (c < 3 ? e.rest_length_um : 1.0);
+      if (c < 3) {
+        local.position[static_cast<std::size_t>(node)](c) += eps;
+      } else {
+        local.rotation[static_cast<std::size_t>(node)] =
+            exp_map(eps * Eigen::Vector3d::Unit(c - 3)) * local.rotation[static_cast<std::size_t>(node)];
+      }
+      element_kinematics(local_e, local, d_step, &G_step);
+      Kg.col(j) = (G_step - G).transpose() * fl / eps;
+    }
+    Ke += 0.5 * (Kg + Kg.transpose());
+    // Keep the element's tangent positive semi-definite (projected Newton): clamp negative
+    // eigenvalues, which the geometric part brings in under compression and large moments.
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eig(Ke);
+    if (eig.eigenvalues().minCoeff() < 0.0)
+      Ke = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() * eig.eigenvectors().transpose();
     for (int i = 0; i < 12; ++i)
       for (int j = 0; j < 12; ++j) values[slots_[k][12 * i + j]] += Ke(i, j);
   }

@@ -17,11 +17,14 @@
 // motion costs exactly nothing and the response to small loads is the linear Timoshenko element's
 // (nodally exact for end loads, any element count). Large rotations are exact in the kinematics.
 //
-// The internal force is the exact gradient G ᵀ K_n d, G = ∂d/∂q computed by forward-mode
-// automatic differentiation of the kinematics. The stiffness used for the implicit step is the
-// material (Gauss–Newton) part Gᵀ K_n G: symmetric positive semi-definite and exact at every
-// stress-free configuration; the omitted geometric part Σ (K_n d)_i ∂²d_i/∂q² is proportional to
-// the element's internal forces (see `exact_stiffness` for tests and static solves).
+// The internal force is the exact gradient Gᵀ K_n d, G = ∂d/∂q computed by forward-mode
+// automatic differentiation of the kinematics. The stiffness for the implicit step is the exact
+// Hessian, material part Gᵀ K_n G plus geometric part Σ_i (K_n d)_i ∂²d_i/∂q² (the latter by
+// forward differences of the exact G), projected per element onto the positive semi-definite
+// cone (negative eigenvalues, from compression or large end moments, set to zero). Without the
+// geometric part a floppy filopodium (P L²/EI ≫ 1, the presets' regime) makes the linearized
+// implicit step oscillate: 219 internal steps instead of 14 to settle one ΔT in
+// CoupledSystemHardCases.HugeStepsAreStable.
 #pragma once
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
@@ -82,7 +85,8 @@ class BeamTree {
   double energy(const BeamState& s) const;
   /// g = ∂E/∂q (size 6n).
   void internal_forces(const BeamState& s, Eigen::VectorXd& g) const;
-  /// Material stiffness Gᵀ K_n G (6n × 6n, full symmetric, fixed pattern) and g together.
+  /// g and the element-wise PSD-projected exact stiffness (6n × 6n, full symmetric, fixed
+  /// pattern), see the file comment.
   void forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const;
   /// The exact Hessian of the energy by central differences of the exact gradient (12 gradient
   /// evaluations per element; for tests and static reference solutions, not for time stepping).

@@ -115,17 +115,48 @@ double CoupledSystem::kinetic_energy() const {
   return e;
 }
 
-CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Handle& handle) {
+const CouplingSettings& CoupledSystem::settings() const { return impl_->settings; }
+
+CoupledSystem::Snapshot CoupledSystem::snapshot() const {
+  Snapshot snap{impl_->x, impl_->v, {}, {}};
+  for (const auto& f : impl_->filopodia) {
+    snap.states.push_back(f.state);
+    snap.velocities.push_back(f.velocity);
+  }
+  return snap;
+}
+
+void CoupledSystem::restore(const Snapshot& snap) {
+  impl_->x = snap.x;
+  impl_->v = snap.v;
+  for (std::size_t k = 0; k < impl_->filopodia.size(); ++k) {
+    impl_->filopodia[k].state = snap.states[k];
+    impl_->filopodia[k].velocity = snap.velocities[k];
+  }
+}
+
+namespace {
+
+/// Deformational coordinates of every element of a tree.
+std::vector<Eigen::Matrix<double, 7, 1>> element_coordinates(const FilopodiumBody& f) {
+  std::vector<Eigen::Matrix<double, 7, 1>> d(f.tree.elements().size());
+  for (std::size_t e = 0; e < d.size(); ++e) element_kinematics(f.tree.elements()[e], f.state, d[e], nullptr);
+  return d;
+}
+
+}  // namespace
+
+CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Handle& handle, double h) {
   Impl& s = *impl_;
-  const double h = s.settings.step_s;
   const TetBody& body = s.body;
+  std::vector<std::vector<Eigen::Matrix<double, 7, 1>>> before;
+  for (const auto& f : s.filopodia) before.push_back(element_coordinates(f));
 
   // ---- free motion of the body (Eq. 5 with λ = 0) -------------------------------------------
   LinearizedObject lo;
   lo.mass = s.body_mass;
   lo.drag = s.body_drag;
-  body.internal_forces(s.x, lo.g);
-  body.stiffness(s.x, lo.K);
+  body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
   lo.f = body_force;
   for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
     const int vtx = handle.vertices[i];
@@ -167,8 +198,12 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
       const int b0 = f.base_node();
       const Eigen::Matrix<double, 6, 1> v0 = f.velocity.segment<6>(6 * b0) + dq[k].segment<6>(6 * b0);
       const Eigen::Vector3d q0 = f.state.position[b0] + h * v0.head<3>();
-      const Eigen::Matrix3d R0 = exp_map(h * v0.tail<3>()) * f.state.rotation[b0];
-      delta.segment<6>(6 * k) = violation(f.base.position(body, x_free), f.base.rotation(body, x_free), q0, R0);
+      // The rotation is linearized about the current base frame, not about the free motion's
+      // (which may have turned a nearly free filopodium by many radians): the final update
+      // exp([hω]ₓ) R0 then lands on the mapped frame when hω = log(R_r R0ᵀ).
+      delta.segment<6>(6 * k) = violation(f.base.position(body, x_free), f.base.rotation(body, x_free), q0,
+                                          f.state.rotation[b0]);
+      delta.segment<3>(6 * k + 3) -= h * v0.tail<3>();
       Hc[k] = base_jacobian(body, x_free, f.base);
     }
     // ---- compliance W = h² (H_c A_c⁻¹ H_cᵀ + H_φ A_φ⁻¹ H_φᵀ) --------------------------------------
@@ -217,11 +252,24 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
 
   // ---- update the states --------------------------------------------------------------------
   s.v += dv;
+  for (int i = 0; i < body.vertex_count(); ++i)
+    report.body_displacement_um = std::max(report.body_displacement_um, h * s.v.segment<3>(3 * i).norm());
   s.x += h * s.v;
   for (std::size_t k = 0; k < m; ++k) {
     FilopodiumBody& f = s.filopodia[k];
     f.velocity += dq[k];
     apply_increment(f.state, h * f.velocity);
+    try {
+      const auto after = element_coordinates(f);
+      for (std::size_t e = 0; e < after.size(); ++e) {
+        const Eigen::Matrix<double, 7, 1> change = after[e] - before[k][e];
+        report.beam_stretch_change =
+            std::max(report.beam_stretch_change, std::abs(change(0)) / f.tree.elements()[e].rest_length_um);
+        report.beam_rotation_change_rad = std::max(report.beam_rotation_change_rad, change.tail<6>().lpNorm<Eigen::Infinity>());
+      }
+    } catch (const Error&) {
+      report.beam_rotation_change_rad = M_PI;  // an element folded: certainly too large a step
+    }
     const Eigen::Matrix<double, 6, 1> d =
         violation(f.base.position(body, s.x), f.base.rotation(body, s.x), f.state.position[f.base_node()],
                   f.state.rotation[f.base_node()]);
@@ -230,6 +278,54 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   }
   if (!s.x.allFinite()) throw Error(ExitCode::numerical, "cell body: non-finite positions after an internal step");
   return report;
+}
+
+IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& loads, Handle handle) {
+  constexpr double kBeamRotationLimitRad = 0.2, kBeamStretchLimit = 0.02, kBodyDisplacementLimit = 0.05;
+  constexpr double kSmallestStepFraction = 1.0 / 4096.0;
+  Impl& s = *impl_;
+  double volume = 0.0;
+  for (double w : s.body.lumped_volume_um3()) volume += w;
+  const double body_limit_um = kBodyDisplacementLimit * std::cbrt(3.0 * volume / (4.0 * M_PI));
+  const double h_nominal = s.settings.step_s;
+  IntegrationReport out;
+  Eigen::VectorXd f;
+  double t = 0.0, h = h_nominal;
+  while (t < duration * (1.0 - 1e-12)) {
+    const double h_try = std::min(h, duration - t);
+    loads((t + h_try) / duration, s.x, f, handle);
+    const Snapshot before = snapshot();
+    CouplingReport r;
+    try {
+      r = step(f, handle, h_try);
+    } catch (const Error& e) {
+      // A step that breaks the linearization (an element folded, a matrix not positive
+      // definite) is retried shorter; at the smallest step the error stands.
+      if (e.code() != ExitCode::numerical || h_try <= h_nominal * kSmallestStepFraction) throw;
+      restore(before);
+      h = 0.5 * h_try;
+      ++out.rejected_steps;
+      continue;
+    }
+    const double badness = std::max({r.beam_rotation_change_rad / kBeamRotationLimitRad,
+                                      r.beam_stretch_change / kBeamStretchLimit, r.body_displacement_um / body_limit_um});
+    if (!(badness <= 1.0) && h_try > h_nominal * kSmallestStepFraction) {
+      restore(before);
+      h = 0.5 * h_try;
+      ++out.rejected_steps;
+      continue;
+    }
+    t += h_try;
+    ++out.steps;
+    out.smallest_step_s = std::min(out.smallest_step_s, h_try);
+    if (badness < 0.5) h = std::min(h_nominal, 2.0 * h);
+    out.max_iterations = std::max(out.max_iterations, r.iterations);
+    out.max_residual_um = std::max(out.max_residual_um, r.residual_um);
+    out.max_violation_um = std::max(out.max_violation_um, r.violation_um);
+    out.max_violation_rad = std::max(out.max_violation_rad, r.violation_rad);
+    out.converged = out.converged && r.converged;
+  }
+  return out;
 }
 
 }  // namespace filogen::deformation

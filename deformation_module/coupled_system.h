@@ -21,6 +21,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -77,7 +78,28 @@ struct CouplingReport {
   double violation_um = 0.0;      ///< actual |r − q0| after the step
   double violation_rad = 0.0;     ///< actual angle between base and mapped orientation
   bool converged = true;
+  /// Linearization error indicators of the step: the largest change of a beam element's
+  /// deformational rotation [rad] and stretch [relative], and the largest body vertex
+  /// displacement [µm]. `advance` (deformation.h) halves h when they are too large.
+  double beam_rotation_change_rad = 0.0;
+  double beam_stretch_change = 0.0;
+  double body_displacement_um = 0.0;
 };
+
+/// What `integrate` did over one interval.
+struct IntegrationReport {
+  std::int64_t steps = 0;           ///< accepted internal steps
+  std::int64_t rejected_steps = 0;  ///< steps redone with h/2
+  double smallest_step_s = 1e300;
+  std::int64_t max_iterations = 0;  ///< Gauss–Seidel sweeps, worst step
+  double max_residual_um = 0.0, max_violation_um = 0.0, max_violation_rad = 0.0;
+  bool converged = true;
+};
+
+/// Loads at the end of an internal step: `fraction` of the interval is then done; `x` are the
+/// body positions at the start of the step. Sets the body forces (3n) and the handle targets.
+using LoadFunction =
+    std::function<void(double fraction, const Eigen::VectorXd& x, Eigen::VectorXd& body_force, Handle& handle)>;
 
 class CoupledSystem {
  public:
@@ -87,7 +109,28 @@ class CoupledSystem {
 
   /// Advances by one step h with the body's external forces `body_force` (3n, pN) and the
   /// handle. Returns what the coupling did.
-  CouplingReport step(const Eigen::VectorXd& body_force, const Handle& handle);
+  CouplingReport step(const Eigen::VectorXd& body_force, const Handle& handle, double h);
+  CouplingReport step(const Eigen::VectorXd& body_force, const Handle& handle) {
+    return step(body_force, handle, settings().step_s);
+  }
+  const CouplingSettings& settings() const;
+
+  /// Integrates over `duration_s` with internal steps of the nominal h (settings.step_s),
+  /// shortened to end on the interval. Step-size control: a step is redone with h/2 when it
+  /// changed a beam element's deformational rotation by more than 0.2 rad or its stretch by more
+  /// than 2%, or moved a body vertex by more than 5% of the body's equivalent radius — the
+  /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
+  /// out in one step, a fast turn); after an easy step h grows ×2 back to the nominal value.
+  IntegrationReport integrate(double duration_s, const LoadFunction& loads, Handle handle);
+
+  /// The dynamic state, to take a step back (step-size control).
+  struct Snapshot {
+    Eigen::VectorXd x, v;
+    std::vector<BeamState> states;
+    std::vector<Eigen::VectorXd> velocities;
+  };
+  Snapshot snapshot() const;
+  void restore(const Snapshot& s);
 
   const Eigen::VectorXd& body_positions() const;
   const Eigen::VectorXd& body_velocities() const;

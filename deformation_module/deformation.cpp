@@ -18,6 +18,7 @@
 namespace filogen::deformation {
 namespace {
 
+
 Eigen::Vector3d row3(const h5::Array<double>& a, std::size_t i) {
   return {a.data[3 * i], a.data[3 * i + 1], a.data[3 * i + 2]};
 }
@@ -276,23 +277,18 @@ StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::
   handle.targets.resize(handle_ids.size());
   handle.stiffness_pn_per_um = handle_stiffness_pn_per_um(body) / static_cast<double>(handle_ids.size());
 
-  StepResult result;
-  Progress progress("deformation internal steps", settings.internal_steps);
-  for (std::int64_t j = 0; j < settings.internal_steps; ++j) {
-    const double s = static_cast<double>(j + 1) / static_cast<double>(settings.internal_steps);
+  const double dt = settings.coupling.step_s * static_cast<double>(settings.internal_steps);  // ΔT
+  Progress progress("ms of simulated time", static_cast<std::int64_t>(std::llround(dt * 1000.0)));
+  const IntegrationReport ir = system.integrate(dt, [&](double s, const Eigen::VectorXd& x, Eigen::VectorXd& f, Handle& h) {
     const Eigen::Vector3d c = rest_c + loads.start_displacement + s * (loads.end_displacement - loads.start_displacement);
     const Eigen::Matrix3d R = exp_map(s * loads.rotation) * R_start;
     for (std::size_t k = 0; k < handle_ids.size(); ++k)
-      handle.targets[k] = c + R * (body.rest_vertices()[static_cast<std::size_t>(handle_ids[k])] - rest_c);
-    const Eigen::VectorXd f = pressure_forces(body, surface, loads.pressure, system.body_positions());
-    const CouplingReport r = system.step(f, handle);
-    result.max_iterations = std::max(result.max_iterations, r.iterations);
-    result.max_residual_um = std::max(result.max_residual_um, r.residual_um);
-    result.max_violation_um = std::max(result.max_violation_um, r.violation_um);
-    result.max_violation_rad = std::max(result.max_violation_rad, r.violation_rad);
-    result.converged = result.converged && r.converged;
-    progress.advance();
-  }
+      h.targets[k] = c + R * (body.rest_vertices()[static_cast<std::size_t>(handle_ids[k])] - rest_c);
+    f = pressure_forces(body, surface, loads.pressure, x);
+    progress.update(static_cast<std::int64_t>(std::llround(s * dt * 1000.0)));
+  }, handle);
+  StepResult result;
+  result.report = ir;
   result.x = system.body_positions();
   result.v = system.body_velocities();
   result.filopodia = system.filopodia();
@@ -385,31 +381,36 @@ void run(const ModuleInvocation& inv) {
   out.rest = rest;
   SolverSummary gs;
   gs.name = "gauss_seidel";
-  gs.iterations = r.max_iterations;
-  gs.residual = r.max_residual_um;
+  const IntegrationReport& ir = r.report;
+  gs.iterations = ir.max_iterations;
+  gs.residual = ir.max_residual_um;
   gs.residual_unit = "um";
-  gs.status = r.converged ? SolverSummary::Status::converged : SolverSummary::Status::max_iterations;
+  gs.status = ir.converged ? SolverSummary::Status::converged : SolverSummary::Status::max_iterations;
   gs.message = fmt::format(
-      "base coupling over {} internal steps of {:.4g} s: worst sweeps {}, predicted violation {:.3g} µm, actual "
-      "violation after the step {:.3g} µm and {:.3g} rad",
-      settings.internal_steps, settings.coupling.step_s, r.max_iterations, r.max_residual_um, r.max_violation_um,
-      r.max_violation_rad);
+      "base coupling over {} internal steps (nominal h {:.4g} s): worst sweeps {}, predicted violation {:.3g} µm, "
+      "actual violation after a step {:.3g} µm and {:.3g} rad",
+      ir.steps, settings.coupling.step_s, ir.max_iterations, ir.max_residual_um, ir.max_violation_um,
+      ir.max_violation_rad);
   out.summaries.push_back(gs);
   SolverSummary ie;
   ie.name = "implicit_euler";
-  ie.iterations = settings.internal_steps;
+  ie.iterations = ir.steps;
   ie.residual = static_cast<double>(r.inverted);
   ie.residual_unit = "inverted tetrahedra";
   ie.status = r.inverted == 0 ? SolverSummary::Status::converged : SolverSummary::Status::failed;
-  ie.message = fmt::format("{} internal steps, elastic energy {:.4g} pN·µm, {} inverted tetrahedra, {} beam trees",
-                           settings.internal_steps, r.elastic_energy, r.inverted, r.filopodia.size());
+  ie.message = fmt::format(
+      "{} internal steps (nominal h {:.4g} s, smallest {:.4g} s, {} redone with h/2), elastic energy {:.4g} pN·µm, {} "
+      "inverted tetrahedra, {} beam trees",
+      ir.steps, settings.coupling.step_s, ir.smallest_step_s, ir.rejected_steps, r.elastic_energy, r.inverted,
+      r.filopodia.size());
   out.summaries.push_back(ie);
   if (r.inverted > 0) log::warn("{} body tetrahedra are inverted after step {}", r.inverted, inv.step);
-  if (!r.converged)
+  if (!ir.converged)
     log::warn("base coupling did not reach {} µm within {} Gauss–Seidel sweeps (left {:.3g} µm)",
-              settings.coupling.tolerance_um, settings.coupling.max_iterations, r.max_residual_um);
+              settings.coupling.tolerance_um, settings.coupling.max_iterations, ir.max_residual_um);
   write_output(inv, out);
-  log::info("deformation step {}: {} internal steps, {} filopodia, {:.3f} s", inv.step, settings.internal_steps,
+  log::info("deformation step {}: {} internal steps ({} redone), {} filopodia, {:.3f} s", inv.step, ir.steps,
+            ir.rejected_steps,
             out.models.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 }
 

@@ -35,15 +35,13 @@ StepSettings step_settings(const Params& p);
 struct StepResult {
   Eigen::VectorXd x, v;
   std::vector<FilopodiumBody> filopodia;
-  std::int64_t max_iterations = 0;
-  double max_residual_um = 0.0, max_violation_um = 0.0, max_violation_rad = 0.0;
-  bool converged = true;
+  IntegrationReport report;
   double elastic_energy = 0.0;
   std::int32_t inverted = 0;
 };
 
 /// Simulates one global step of the coupled body and filopodia (the module's work, callable
-/// from benchmarks and tests).
+/// from benchmarks and tests) with CoupledSystem::integrate.
 StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::VectorXd& v0,
                    std::vector<FilopodiumBody> filopodia, const StepLoads& loads, const StepSettings& settings);
 

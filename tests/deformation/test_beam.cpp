@@ -2,6 +2,7 @@
 // Corotational Timoshenko beams against analytic answers (issue #4, item 7).
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SparseCholesky>
 #include <cmath>
 #include <random>
@@ -184,8 +185,9 @@ TEST(Beam, ForcesAreTheGradientOfTheEnergy) {
   }
 }
 
-TEST(Beam, MaterialStiffnessIsTheDerivativeOfTheForcesWhenUnstressedAndCloseOtherwise) {
-  // Stress-free (a rigidly moved rest shape): the material stiffness is exact.
+TEST(Beam, StiffnessIsTheDerivativeOfTheForces) {
+  // Stress-free (a rigidly moved rest shape) and stretched-and-bent with every element Hessian
+  // positive definite: the stiffness is the exact Hessian.
   Cantilever c(4, 2.0, 0.1, BeamMaterial{});
   const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(0.7, -0.2, 1.3));
   for (auto& x : c.state.position) x = R * x;
@@ -195,12 +197,29 @@ TEST(Beam, MaterialStiffnessIsTheDerivativeOfTheForcesWhenUnstressedAndCloseOthe
   c.tree.forces_and_stiffness(c.state, g, K);
   c.tree.exact_stiffness(c.state, Kx);
   EXPECT_LT((Eigen::MatrixXd(K) - Eigen::MatrixXd(Kx)).norm() / Eigen::MatrixXd(K).norm(), kFiniteDifferenceTolerance);
-  // Bent: the omitted geometric part is proportional to the internal forces.
+  // Under tension and a moderate bend.
+  Cantilever t(4, 2.0, 0.1, BeamMaterial{});
+  Eigen::VectorXd load = Eigen::VectorXd::Zero(t.tree.dof());
+  load(6 * 4) = 20.0;      // axial pull
+  load(6 * 4 + 1) = 0.01;  // a little shear
+  solve_static(t.tree, t.state, t.clamped(), load, 2, 1e-9);
+  t.tree.forces_and_stiffness(t.state, g, K);
+  t.tree.exact_stiffness(t.state, Kx);
+  EXPECT_LT((Eigen::MatrixXd(K) - Eigen::MatrixXd(Kx)).norm() / Eigen::MatrixXd(Kx).norm(), 1e-5);
+}
+
+TEST(Beam, StiffnessStaysPositiveSemiDefiniteWhenTheExactHessianIsNot) {
   Bent b;
+  Eigen::VectorXd g;
+  Eigen::SparseMatrix<double> K, Kx;
   b.tree.forces_and_stiffness(b.state, g, K);
   b.tree.exact_stiffness(b.state, Kx);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> ek{Eigen::MatrixXd(K)}, ex{Eigen::MatrixXd(Kx)};
+  EXPECT_GT(ek.eigenvalues().minCoeff(), -1e-9 * ek.eigenvalues().maxCoeff());
+  RecordProperty("exact_min_eigenvalue", std::to_string(ex.eigenvalues().minCoeff()));
+  // The projection changes the tangent only where the exact one is indefinite.
   const double rel = (Eigen::MatrixXd(K) - Eigen::MatrixXd(Kx)).norm() / Eigen::MatrixXd(Kx).norm();
-  RecordProperty("geometric_stiffness_share", std::to_string(rel));
+  RecordProperty("projection_share", std::to_string(rel));
   EXPECT_LT(rel, 0.5);
 }
 

@@ -15,7 +15,7 @@ using filogen::deformation::testing::make_box_mesh;
 
 namespace {
 
-constexpr double kMachineTolerance = 1e-13;
+constexpr double kMachineTolerance = 1e-12;  // 200 steps of rounding
 
 /// One spring–mass DoF through implicit_euler_system.
 struct Oscillator {
@@ -289,9 +289,11 @@ void run(CoupledSystem& sys, const TetBody& body, const Eigen::VectorXd& x, int 
     h.stiffness_pn_per_um = 1e4;
     return h;
   }();
-  Eigen::VectorXd f = Eigen::VectorXd::Zero(x.size());
-  for (int i = 0; i < body.vertex_count(); ++i) f(3 * i + (i % 3)) = (i % 2 ? 1 : -1) * body_force_pn;
-  for (int n = 0; n < steps; ++n) sys.step(f, hold);
+  Eigen::VectorXd f0 = Eigen::VectorXd::Zero(x.size());
+  for (int i = 0; i < body.vertex_count(); ++i) f0(3 * i + (i % 3)) = (i % 2 ? 1 : -1) * body_force_pn;
+  const IntegrationReport r = sys.integrate(steps * sys.settings().step_s,
+                                            [&](double, const Eigen::VectorXd&, Eigen::VectorXd& f, Handle&) { f = f0; }, hold);
+  EXPECT_TRUE(r.converged);
 }
 
 }  // namespace
@@ -349,10 +351,19 @@ TEST(CoupledSystemHardCases, ANinetyDegreeTurnInOneStep) {
   cs.step_s = 5.0;
   cs.damping = {0.1, 0.1};
   CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
-  Handle h = hold_everything(*c.s.body, c.s.x, 1e4);
-  const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(M_PI / 2, 0, 0));
-  for (std::size_t i = 0; i < h.vertices.size(); ++i) h.targets[i] = R * c.s.body->rest_vertices()[i];
-  for (int n = 0; n < 4; ++n) sys.step(Eigen::VectorXd::Zero(c.s.x.size()), h);
+  // The handle turns by 90° within one step of 5 s (then holds for three more).
+  const Handle h = hold_everything(*c.s.body, c.s.x, 1e4);
+  const Eigen::Vector3d axis = Eigen::Vector3d::UnitX();
+  const IntegrationReport r = sys.integrate(
+      20.0,
+      [&](double s, const Eigen::VectorXd&, Eigen::VectorXd& f, Handle& hd) {
+        f.setZero(c.s.x.size());
+        const Eigen::Matrix3d Rs = exp_map(std::min(1.0, 4.0 * s) * M_PI / 2 * axis);
+        for (std::size_t i = 0; i < hd.vertices.size(); ++i) hd.targets[i] = Rs * c.s.body->rest_vertices()[i];
+      },
+      h);
+  RecordProperty("rejected_steps", static_cast<int>(r.rejected_steps));
+  const Eigen::Matrix3d R = exp_map(M_PI / 2 * axis);
   expect_sane(sys, *c.s.body, 1e4);
   // The body ends turned by 90° and the filopodia went with it.
   for (const auto& f : sys.filopodia()) {
@@ -374,13 +385,16 @@ TEST(CoupledSystemHardCases, VeryThinLongFilopodium) {
   cs.damping = {0.1, 0.1};
   CoupledSystem sys(*s.body, s.x, Eigen::VectorXd::Zero(s.x.size()), {f}, cs);
   const Handle hold = hold_everything(*s.body, s.x, 1e5);
-  for (int n = 0; n < 10; ++n) sys.step(Eigen::VectorXd::Zero(s.x.size()), hold);
+  sys.integrate(10.0, [](double, const Eigen::VectorXd& x, Eigen::VectorXd& f, Handle&) { f.setZero(x.size()); }, hold);
   expect_sane(sys, *s.body, 1e3);
-  // Inextensible to 1e-4 and the tip swung sideways.
+  // P L²/EI ≈ 2.5e4: the filopodium hangs along the force like a string; it stretches by at
+  // most the tension over EA (F/EA = 0.64%) and the tip swings far sideways.
   const auto& out = sys.filopodia()[0];
   double length = 0;
   for (int i = 0; i < 100; ++i) length += (out.state.position[i + 1] - out.state.position[i]).norm();
-  EXPECT_NEAR(length, 50.0, 5e-3);
+  const double EA = 1e3 * M_PI * 0.05 * 0.05;
+  EXPECT_GT(length, 50.0 - 1e-3);
+  EXPECT_LT(length, 50.0 * (1.0 + 0.05 / EA) + 1e-3);
   EXPECT_GT(out.state.position[0].y(), 1.0);
 }
 
