@@ -6,3 +6,7 @@ target_compile_definitions(filogen-bench-growth PRIVATE FILOGEN_SOURCE_DIR="${PR
 add_executable(filogen-bench-microscope bench_microscope.cpp)
 target_link_libraries(filogen-bench-microscope PRIVATE filogen_microscope)
 target_compile_definitions(filogen-bench-microscope PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(filogen-bench-deformation bench_deformation.cpp)
+target_link_libraries(filogen-bench-deformation PRIVATE filogen_deformation filogen_geometry)
+target_compile_definitions(filogen-bench-deformation PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

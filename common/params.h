@@ -190,6 +190,7 @@ struct DeformationParams {
   double coupling_tolerance_um = 1e-4;        ///< Gauss–Seidel tolerance on the base constraint
   std::int64_t coupling_max_iterations = 200; ///< Gauss–Seidel iteration limit
   double medium_viscosity_pa_s = 1e-3;        ///< η of the medium around the cell (water: 1e-3 Pa·s)
+  std::string body_factorization = "per_global_step";  ///< per_global_step | per_internal_step
 
   double young_modulus_filopodium_pn_per_um2() const { return young_modulus_filopodium_kpa * 1000.0; }
   double young_modulus_cell_pn_per_um2() const { return young_modulus_cell_kpa * 1000.0; }
@@ -221,6 +222,9 @@ struct DeformationParams {
     v(coupling_max_iterations, "coupling_max_iterations", "Gauss–Seidel iteration limit", Range::closed(1, 1e6));
     v(medium_viscosity_pa_s, "medium_viscosity_pa_s",
       "η: viscosity of the medium; drag on body and filopodia [Pa·s] (water: 1e-3)", Range::positive());
+    v(body_factorization, "body_factorization",
+      "factorize the body matrix once per global step (frozen Jacobian, fast) or at every internal step (reference)",
+      Choices{{"per_global_step", "per_internal_step"}});
   }
   void check() const;
 };

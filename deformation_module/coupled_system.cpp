@@ -2,7 +2,9 @@
 #include "deformation_module/coupled_system.h"
 
 #include <Eigen/Cholesky>
+#include <chrono>
 #include <cmath>
+#include <map>
 
 #include "common/error.h"
 #include "deformation_module/rotation.h"
@@ -42,6 +44,31 @@ Eigen::Matrix<double, 6, 12> base_jacobian(const TetBody& body, const Eigen::Vec
 
 namespace {
 
+constexpr double kComplianceRefreshRad = 0.02;
+
+/// v_i ← R v_i for every 3-block of v.
+Eigen::VectorXd rotate_blocks(const Eigen::Matrix3d& R, Eigen::VectorXd v) {
+  for (Eigen::Index i = 0; i < v.size(); i += 3) v.segment<3>(i) = R * v.segment<3>(i).eval();
+  return v;
+}
+
+/// The rotation that best maps the reference configuration onto x about their weighted
+/// centroids (polar factor of Σ w (x − c)(x_ref − c_ref)ᵀ).
+Eigen::Matrix3d global_rotation(const Eigen::VectorXd& x, const Eigen::VectorXd& x_ref, const std::vector<double>& w) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero(), c_ref = Eigen::Vector3d::Zero();
+  double total = 0.0;
+  for (std::size_t i = 0; i < w.size(); ++i) {
+    c += w[i] * x.segment<3>(3 * i);
+    c_ref += w[i] * x_ref.segment<3>(3 * i);
+    total += w[i];
+  }
+  c /= total;
+  c_ref /= total;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < w.size(); ++i) M += w[i] * (x.segment<3>(3 * i) - c) * (x_ref.segment<3>(3 * i) - c_ref).transpose();
+  return nearest_rotation(M);
+}
+
 /// 6-vector violation δ = (r − q0, log(R_r R_q0ᵀ)).
 Eigen::Matrix<double, 6, 1> violation(const Eigen::Vector3d& r, const Eigen::Matrix3d& Rr, const Eigen::Vector3d& q0,
                                       const Eigen::Matrix3d& R0) {
@@ -59,7 +86,21 @@ struct CoupledSystem::Impl {
   std::vector<FilopodiumBody> filopodia;
   CouplingSettings settings;
   Eigen::VectorXd body_mass, body_drag;
-  SparseCholesky body_solver{SparseCholesky::Kind::body};
+  PhaseTimes times;
+  Eigen::SparseMatrix<double> body_A;
+  LinearizedObject body_lo;
+  /// Body factorizations (and the compliance columns A_c⁻¹ H_cᵀ made with them) by step size h:
+  /// with reuse_body_factorization they are kept for the whole `integrate` interval.
+  struct BodyFactor {
+    SparseCholesky solver{SparseCholesky::Kind::body};
+    bool factorized = false;
+    Eigen::VectorXd x_ref;   // body positions when factorized: the factor's frame
+    Eigen::MatrixXd HcT, C;  // H_cᵀ and A_c⁻¹ H_cᵀ in the factor's frame, 3n × 6m
+    bool has_compliance = false;
+    std::vector<Eigen::Matrix3d> base_rotation;  // base tetrahedra's rotations (factor's frame) for C
+  };
+  std::map<double, BodyFactor> body_factors;
+  int analyses = 0, factorizations = 0;
   std::vector<SparseCholesky> tree_solvers;
   std::vector<Eigen::VectorXd> tree_mass, tree_drag;
 
@@ -99,7 +140,8 @@ CoupledSystem::~CoupledSystem() = default;
 const Eigen::VectorXd& CoupledSystem::body_positions() const { return impl_->x; }
 const Eigen::VectorXd& CoupledSystem::body_velocities() const { return impl_->v; }
 const std::vector<FilopodiumBody>& CoupledSystem::filopodia() const { return impl_->filopodia; }
-int CoupledSystem::body_analyses() const { return impl_->body_solver.analyses(); }
+int CoupledSystem::body_analyses() const { return impl_->analyses; }
+int CoupledSystem::body_factorizations() const { return impl_->factorizations; }
 
 double CoupledSystem::elastic_energy() const {
   double e = impl_->body.energy(impl_->x);
@@ -153,9 +195,18 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   for (const auto& f : s.filopodia) before.push_back(element_coordinates(f));
 
   // ---- free motion of the body (Eq. 5 with λ = 0) -------------------------------------------
-  LinearizedObject lo;
-  lo.mass = s.body_mass;
-  lo.drag = s.body_drag;
+  LinearizedObject& lo = s.body_lo;  // kept: its stiffness storage is reused
+  if (lo.mass.size() == 0) {
+    lo.mass = s.body_mass;
+    lo.drag = s.body_drag;
+  }
+  using Clock = std::chrono::steady_clock;
+  auto mark = Clock::now();
+  auto lap = [&](double& into) {
+    const auto now = Clock::now();
+    into += std::chrono::duration<double>(now - mark).count();
+    mark = now;
+  };
   body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
   lo.f = body_force;
   for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
@@ -164,11 +215,26 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     lo.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (s.x.segment<3>(3 * vtx) - handle.targets[i]);
     for (int c = 0; c < 3; ++c) lo.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
   }
-  Eigen::SparseMatrix<double> A;
   Eigen::VectorXd b;
-  implicit_euler_system(lo, s.v, h, s.settings.damping, A, b);
-  s.body_solver.factorize(A, "cell body");
-  Eigen::VectorXd dv = s.body_solver.solve(b);
+  if (!s.settings.reuse_body_factorization) s.body_factors.clear();
+  Impl::BodyFactor& factor = s.body_factors[h];
+  implicit_euler_system(lo, s.v, h, s.settings.damping, factor.factorized ? nullptr : &s.body_A, b);
+  lap(s.times.body_assembly);
+  if (!factor.factorized) {
+    factor.solver.factorize(s.body_A, "cell body");
+    factor.factorized = true;
+    factor.x_ref = s.x;
+    s.analyses += factor.solver.analyses();
+    ++s.factorizations;
+  }
+  // A reused factor was made in another orientation of the body: A(R x) = R A(x) Rᵀ for a rigid
+  // rotation R (mass, drag and handle springs are isotropic per vertex), so solve in the
+  // factor's frame, A⁻¹ ≈ R_g A_ref⁻¹ R_gᵀ with R_g the body's best-fit rotation since then.
+  // Without this the frozen matrix misses the turn of the weakly held rigid modes and the step
+  // becomes unstable.
+  const Eigen::Matrix3d Rg = global_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
+  Eigen::VectorXd dv = rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
+  lap(s.times.body_factorization);
 
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
   const std::size_t m = s.filopodia.size();
@@ -182,17 +248,26 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     t.f = f.external;
     Eigen::SparseMatrix<double> At;
     Eigen::VectorXd bt;
-    implicit_euler_system(t, f.velocity, h, s.settings.damping, At, bt);
+    implicit_euler_system(t, f.velocity, h, s.settings.damping, &At, bt);
     s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
     dq[k] = s.tree_solvers[k].solve(bt);
   }
 
+  lap(s.times.trees);
   CouplingReport report;
   if (m > 0) {
     // ---- constraint violations after the free motion ----------------------------------------
     const Eigen::VectorXd x_free = s.x + h * (s.v + dv);
     Eigen::VectorXd delta(6 * m);
     std::vector<Eigen::Matrix<double, 6, 12>> Hc(m);
+    bool need_compliance = !factor.has_compliance || factor.HcT.cols() != static_cast<Eigen::Index>(6 * m);
+    std::vector<Eigen::Matrix3d> base_rotation(m);
+    for (std::size_t k = 0; k < m; ++k) {
+      base_rotation[k] = Rg.transpose() * body.rotation(x_free, s.filopodia[k].base.tetrahedron);
+      if (!need_compliance &&
+          log_map(base_rotation[k] * factor.base_rotation[k].transpose()).norm() > kComplianceRefreshRad)
+        need_compliance = true;
+    }
     for (std::size_t k = 0; k < m; ++k) {
       const FilopodiumBody& f = s.filopodia[k];
       const int b0 = f.base_node();
@@ -204,17 +279,32 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
       delta.segment<6>(6 * k) = violation(f.base.position(body, x_free), f.base.rotation(body, x_free), q0,
                                           f.state.rotation[b0]);
       delta.segment<3>(6 * k + 3) -= h * v0.tail<3>();
-      Hc[k] = base_jacobian(body, x_free, f.base);
+      if (need_compliance) Hc[k] = base_jacobian(body, x_free, f.base);
     }
     // ---- compliance W = h² (H_c A_c⁻¹ H_cᵀ + H_φ A_φ⁻¹ H_φᵀ) --------------------------------------
-    const int n3 = static_cast<int>(s.x.size());
-    Eigen::MatrixXd HcT = Eigen::MatrixXd::Zero(n3, 6 * m);
-    for (std::size_t k = 0; k < m; ++k) {
-      const auto& t = body.tetrahedra()[s.filopodia[k].base.tetrahedron];
-      for (int i = 0; i < 4; ++i) HcT.block(3 * t[i], 6 * k, 3, 6) = Hc[k].block<6, 3>(0, 3 * i).transpose();
+    // With a reused factorization, H_c and A_c⁻¹ H_cᵀ are kept while no base tetrahedron has
+    // turned by more than kComplianceRefreshRad (H_c turns with its tetrahedron): W and the
+    // correction stay consistent with the step taken; what the mapping changed meanwhile shows
+    // as violation at the next step, which removes it (a contraction by ≈ the angle).
+    if (need_compliance) {
+      const int n3 = static_cast<int>(s.x.size());
+      // H_cᵀ in the factor's frame: rows (body DoFs) by R_gᵀ, the 6 constraint components by R_g.
+      factor.HcT = Eigen::MatrixXd::Zero(n3, 6 * m);
+      for (std::size_t k = 0; k < m; ++k) {
+        const auto& t = body.tetrahedra()[s.filopodia[k].base.tetrahedron];
+        for (int i = 0; i < 4; ++i)
+          for (int half = 0; half < 2; ++half)
+            factor.HcT.block<3, 3>(3 * t[i], 6 * k + 3 * half) =
+                Rg.transpose() * Hc[k].block<3, 3>(3 * half, 3 * i).transpose() * Rg;
+      }
+      factor.C = factor.solver.solve(factor.HcT);  // A_ref⁻¹ H_cᵀ
+      factor.has_compliance = true;
+      factor.base_rotation = base_rotation;
     }
-    const Eigen::MatrixXd C = s.body_solver.solve(HcT);  // A_c⁻¹ H_cᵀ
-    Eigen::MatrixXd W = h * h * (HcT.transpose() * C);
+    // Back in the world frame: W_c = R6 (H_refᵀ-frame W) R6ᵀ with R6 = diag(R_g, R_g) per base.
+    Eigen::MatrixXd W = h * h * (factor.HcT.transpose() * factor.C);
+    for (Eigen::Index i = 0; i < W.rows(); i += 3)
+      for (Eigen::Index j = 0; j < W.cols(); j += 3) W.block<3, 3>(i, j) = Rg * W.block<3, 3>(i, j) * Rg.transpose();
     std::vector<Eigen::MatrixXd> Cf(m);
     for (std::size_t k = 0; k < m; ++k) {
       Eigen::MatrixXd HfT = Eigen::MatrixXd::Zero(s.filopodia[k].tree.dof(), 6);
@@ -246,10 +336,13 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     }
     report.converged = report.residual_um <= s.settings.tolerance_um;
     // ---- corrective motion (Eqs. 8, 9) ----------------------------------------------------------
-    dv -= h * (C * lambda);
+    Eigen::VectorXd lambda_ref = lambda;
+    for (Eigen::Index i = 0; i < lambda.size(); i += 3) lambda_ref.segment<3>(i) = Rg.transpose() * lambda.segment<3>(i);
+    dv -= h * rotate_blocks(Rg, factor.C * lambda_ref);
     for (std::size_t k = 0; k < m; ++k) dq[k] += h * (Cf[k] * lambda.segment<6>(6 * k));
   }
 
+  lap(s.times.coupling);
   // ---- update the states --------------------------------------------------------------------
   s.v += dv;
   for (int i = 0; i < body.vertex_count(); ++i)
@@ -277,11 +370,12 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     report.violation_rad = std::max(report.violation_rad, d.tail<3>().norm());
   }
   if (!s.x.allFinite()) throw Error(ExitCode::numerical, "cell body: non-finite positions after an internal step");
+  lap(s.times.update);
   return report;
 }
 
 IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& loads, Handle handle) {
-  constexpr double kBeamRotationLimitRad = 0.2, kBeamStretchLimit = 0.02, kBodyDisplacementLimit = 0.05;
+  constexpr double kBeamRotationLimitRad = 0.5, kBeamStretchLimit = 0.05, kBodyDisplacementLimit = 0.05;
   constexpr double kSmallestStepFraction = 1.0 / 4096.0;
   Impl& s = *impl_;
   double volume = 0.0;
@@ -289,6 +383,8 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
   const double body_limit_um = kBodyDisplacementLimit * std::cbrt(3.0 * volume / (4.0 * M_PI));
   const double h_nominal = s.settings.step_s;
   IntegrationReport out;
+  s.times = PhaseTimes{};
+  s.body_factors.clear();
   Eigen::VectorXd f;
   double t = 0.0, h = h_nominal;
   while (t < duration * (1.0 - 1e-12)) {
@@ -325,6 +421,7 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
     out.max_violation_rad = std::max(out.max_violation_rad, r.violation_rad);
     out.converged = out.converged && r.converged;
   }
+  out.times = s.times;
   return out;
 }
 

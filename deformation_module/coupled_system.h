@@ -69,6 +69,13 @@ struct CouplingSettings {
   double viscosity_pn_s_per_um2 = 1e-3;  ///< η of the medium (water: 1e-3 Pa·s)
   double tolerance_um = 1e-4;            ///< Gauss–Seidel stops when every predicted violation is below this
   std::int64_t max_iterations = 200;
+  /// Factorize the body's implicit-Euler matrix once per `integrate` (and again only when h
+  /// changes) instead of at every internal step. The forces stay exact; only the Jacobian of
+  /// the step is frozen at the interval's start (a Rosenbrock-W-like implicit Euler), so the
+  /// quasi-static state reached is the same, the path to it slightly different (see the
+  /// convergence table in docs/benchmarks/deformation.txt). The compliance W uses the same
+  /// factor, so the coupling stays exactly consistent with the step taken.
+  bool reuse_body_factorization = true;
 };
 
 /// What one internal step did (worst case over the constraints).
@@ -86,8 +93,15 @@ struct CouplingReport {
   double body_displacement_um = 0.0;
 };
 
+/// Where an interval's wall time went [s] (for benchmarks; not written to files, which must be
+/// deterministic).
+struct PhaseTimes {
+  double body_assembly = 0, body_factorization = 0, trees = 0, coupling = 0, update = 0;
+};
+
 /// What `integrate` did over one interval.
 struct IntegrationReport {
+  PhaseTimes times;
   std::int64_t steps = 0;           ///< accepted internal steps
   std::int64_t rejected_steps = 0;  ///< steps redone with h/2
   double smallest_step_s = 1e300;
@@ -139,6 +153,7 @@ class CoupledSystem {
   double elastic_energy() const;
   double kinetic_energy() const;
   int body_analyses() const;
+  int body_factorizations() const;
 
  private:
   struct Impl;

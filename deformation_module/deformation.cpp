@@ -252,6 +252,7 @@ StepSettings step_settings(const Params& p) {
   s.coupling.viscosity_pn_s_per_um2 = p.deformation.viscosity_pn_s_per_um2();
   s.coupling.tolerance_um = p.deformation.coupling_tolerance_um;
   s.coupling.max_iterations = p.deformation.coupling_max_iterations;
+  s.coupling.reuse_body_factorization = p.deformation.body_factorization == "per_global_step";
   return s;
 }
 
@@ -409,6 +410,9 @@ void run(const ModuleInvocation& inv) {
     log::warn("base coupling did not reach {} µm within {} Gauss–Seidel sweeps (left {:.3g} µm)",
               settings.coupling.tolerance_um, settings.coupling.max_iterations, ir.max_residual_um);
   write_output(inv, out);
+  log::info("time in body assembly {:.3f} s, body factorization {:.3f} s, filopodia {:.3f} s, coupling {:.3f} s, "
+            "update {:.3f} s",
+            ir.times.body_assembly, ir.times.body_factorization, ir.times.trees, ir.times.coupling, ir.times.update);
   log::info("deformation step {}: {} internal steps ({} redone), {} filopodia, {:.3f} s", inv.step, ir.steps,
             ir.rejected_steps,
             out.models.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());

@@ -4,12 +4,16 @@
 namespace filogen::deformation {
 
 void implicit_euler_system(const LinearizedObject& o, const Eigen::VectorXd& v, double h,
-                           const RayleighDamping& damping, Eigen::SparseMatrix<double>& A, Eigen::VectorXd& b) {
+                           const RayleighDamping& damping, Eigen::SparseMatrix<double>* A_out, Eigen::VectorXd& b) {
   const double rK = damping.stiffness_s, rM = damping.mass_per_s;
   const Eigen::VectorXd Kv = o.K * v;
   const Eigen::VectorXd diag_B = rM * o.mass + o.drag;  // B = rK K + diag_B
   b = h * (o.f - o.g - rK * Kv - diag_B.cwiseProduct(v) - h * Kv);
-  A = (h * rK + h * h) * o.K;
+  if (!A_out) return;
+  Eigen::SparseMatrix<double>& A = *A_out;
+  if (A.nonZeros() != o.K.nonZeros() || A.rows() != o.K.rows()) A = o.K;
+  else std::copy(o.K.valuePtr(), o.K.valuePtr() + o.K.nonZeros(), A.valuePtr());
+  A *= (h * rK + h * h);
   const Eigen::VectorXd diag_A = o.mass + h * diag_B;
   for (Eigen::Index j = 0; j < A.outerSize(); ++j) {
     bool found = false;

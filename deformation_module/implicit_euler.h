@@ -30,8 +30,9 @@ struct LinearizedObject {
   Eigen::VectorXd f;                 ///< external forces
 };
 
-/// Forms A and b of the step above. A keeps K's sparsity pattern (K must hold its diagonal).
+/// Forms b and, unless A is null, A of the step above. A keeps K's sparsity pattern (K must
+/// hold its diagonal).
 void implicit_euler_system(const LinearizedObject& o, const Eigen::VectorXd& v, double h,
-                           const RayleighDamping& damping, Eigen::SparseMatrix<double>& A, Eigen::VectorXd& b);
+                           const RayleighDamping& damping, Eigen::SparseMatrix<double>* A, Eigen::VectorXd& b);
 
 }  // namespace filogen::deformation

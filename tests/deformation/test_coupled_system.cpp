@@ -31,7 +31,7 @@ struct Oscillator {
     o.f = Eigen::VectorXd::Zero(1);
     Eigen::SparseMatrix<double> A;
     Eigen::VectorXd b;
-    implicit_euler_system(o, Eigen::VectorXd::Constant(1, v), h, d, A, b);
+    implicit_euler_system(o, Eigen::VectorXd::Constant(1, v), h, d, &A, b);
     const double dv = b(0) / A.coeff(0, 0);
     v += dv;
     x += h * v;
