@@ -256,6 +256,10 @@ struct TextureParams {
   double m_axial_per_um = 5.0;        ///< M_axial (see the presets for the mapping)
   double m_radial_per_um2 = 4.0;      ///< M_radial: particles per disc = M_radial·r²
   double margin_um = 2.0;             ///< empty margin around the cell in the field of view
+  double reach_xy_um = 8.0;           ///< room kept in x and y beyond the body for filopodia (ours)
+  double reach_z_um = 1.0;            ///< room kept in z beyond the body for filopodia (ours)
+  double inner_intensity = 128.0;     ///< peak of Ĩ_ci (Eq. 10) in phantom units (ours, 8-bit reading)
+  double boundary_intensity = 255.0;  ///< peak of Ĩ_cb (Eq. 11) in phantom units (ours, 8-bit reading)
 
   template <class V>
   void visit(V& v) {
@@ -281,6 +285,16 @@ struct TextureParams {
       Range::positive());
     v(margin_um, "margin_um", "empty margin kept around the cell in the field of view [µm]",
       Range::non_negative());
+    v(reach_xy_um, "reach_xy_um",
+      "room kept in x and y beyond the initial body and filopodia for filopodium growth [µm] "
+      "(the field of view follows the cell centroid; docs/texture.md)",
+      Range::non_negative());
+    v(reach_z_um, "reach_z_um", "room kept in z beyond the initial body and filopodia [µm] (docs/texture.md)",
+      Range::non_negative());
+    v(inner_intensity, "inner_intensity",
+      "peak intensity of the inner texture Ĩ_ci (Eq. 10); particles per voxel = ⌈Ĩ/Q⌉", Range::positive());
+    v(boundary_intensity, "boundary_intensity",
+      "peak intensity of the cortical texture Ĩ_cb (Eq. 11); particles per voxel = ⌈Ĩ/Q⌉", Range::positive());
   }
   void check() const {}
 };

@@ -1,4 +1,6 @@
-add_library(filogen_texture STATIC texture.cpp)
+file(GLOB FILOGEN_TEXTURE_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
+list(REMOVE_ITEM FILOGEN_TEXTURE_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/main.cpp")
+add_library(filogen_texture STATIC ${FILOGEN_TEXTURE_SOURCES})
 target_link_libraries(filogen_texture PUBLIC filogen_common)
 add_executable(filogen-texture main.cpp)
 target_link_libraries(filogen-texture PRIVATE filogen_texture)

@@ -1,7 +1,24 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // Texture module (paper II-C): time-coherent particle texture, filopodium particles, labelled masks and phantom.
+//
+//   filogen-texture --params P --step 0 --init --deformation S0/deformation.h5 --out S0/texture.h5
+//   filogen-texture --params P --step N --prev-deformation S(N-1)/deformation.h5
+//                   --deformation SN/deformation.h5 --texture S(N-1)/texture.h5 --out SN/texture.h5
+//
+// Step 0 rasterizes the body mesh into M_b, fills it with the Perlin mosaic of Eq. 12 and seeds
+// ⌈Ĩ/Q⌉ particles per voxel (body.h); every later step moves those particles with the mesh at
+// fixed barycentric coordinates (their number never changes), rebuilds the filopodium particles
+// (filopodia.h), rasterizes M_b and every M_φ, and writes the label image and the phantom
+// (frame.h, Eq. 13) on a field of view that follows the cell (frame.h). docs/texture.md has the
+// design and the measured figures.
 #pragma once
+#include <vector>
+
 #include "common/module_contract.h"
+#include "texture_module/body.h"
+#include "texture_module/filopodia.h"
+#include "texture_module/frame.h"
+#include "texture_module/mesh.h"
 
 namespace filogen::texture {
 
@@ -9,6 +26,35 @@ namespace filogen::texture {
 inline constexpr const char* summary =
     "Texture module (paper II-C): time-coherent particle texture, filopodium particles, labelled masks and "
     "phantom.";
+
+/// Wall times of the phases of one step [s] (for the log and the benchmark; not written to files).
+struct PhaseTimes {
+  double rasterize_body = 0, body_texture = 0, body_particles = 0, filopodia = 0, compose = 0;
+  double total() const { return rasterize_body + body_texture + body_particles + filopodia + compose; }
+};
+
+/// Everything a step produces (what texture.h5 holds).
+struct TextureFrame {
+  Grid grid;
+  BodyParticles body;
+  std::vector<float> filopodium_positions;     ///< [n][3] µm
+  std::vector<std::uint16_t> filopodium_labels;  ///< [n]
+  std::vector<std::uint32_t> phantom;          ///< [nz][ny][nx] particle counts
+  std::vector<std::uint16_t> labels;           ///< [nz][ny][nx]
+  FrameStats stats;
+  SeedingStats seeding;      ///< step 0
+  AdvectionStats advection;  ///< later steps
+  PhaseTimes times;
+};
+
+/// Step 0 from the initial mesh and filopodia. Throws InputError when the body covers no voxel
+/// centre of the grid.
+TextureFrame initialize_texture(const TetMesh& mesh, const std::vector<Branch>& branches, const Params& params,
+                                int threads);
+/// A later step: moves `previous.body` with `next` (same topology), rebuilds the filopodia.
+/// Only previous.grid and previous.body are used.
+TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const std::vector<Branch>& branches,
+                             const Params& params, int threads);
 
 /// Produces the step's texture output from a validated invocation (common/module_contract.h).
 void run(const ModuleInvocation& invocation);

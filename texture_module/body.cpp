@@ -1,0 +1,175 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/body.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/error.h"
+#include "common/parallel.h"
+#include "common/rng.h"
+#include "texture_module/perlin.h"
+
+namespace filogen::texture {
+
+std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid, const TextureParams& p,
+                                      double inner_coarseness_um, std::uint64_t seed, int threads) {
+  std::vector<std::uint8_t> mask(raster.tet.size());
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
+  const std::vector<float> edm = distance_map(mask, grid, threads);
+  Rng inner_rng(seed, "texture-perlin", 0, 0), boundary_rng(seed, "texture-perlin", 0, 1);
+  const PerlinNoise inner({inner_coarseness_um, p.inner_smoothness, p.inner_flicker, p.inner_fineness}, inner_rng);
+  const PerlinNoise boundary({p.boundary_coarseness, p.boundary_smoothness, p.boundary_flicker, p.boundary_fineness},
+                             boundary_rng);
+  std::vector<float> image(mask.size(), 0.0f);
+  const double w = p.boundary_width_um, s = p.transition_width_um, half = 0.5 * grid.voxel_um;
+  parallel_for(grid.n[2], threads, [&](std::int64_t iz) {
+    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix) {
+        const auto i = static_cast<std::size_t>(grid.index(ix, iy, iz));
+        if (!mask[i]) continue;
+        const Vec3 x = grid.centre(ix, iy, iz);
+        const double depth = std::max(0.0, static_cast<double>(edm[i]) - half);
+        const double alpha = std::min(s, std::max(0.0, depth - w)) / s;
+        double v = 0.0;
+        if (alpha > 0.0) v += alpha * p.inner_intensity * inner(x);
+        if (alpha < 1.0) v += (1.0 - alpha) * p.boundary_intensity * boundary(x);
+        image[i] = static_cast<float>(v);
+      }
+  });
+  return image;
+}
+
+BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::array<std::int32_t, 4>>& neighbours,
+                                  const BodyRaster& raster, const std::vector<float>& image, const Grid& grid,
+                                  double quantization, std::uint64_t seed, int threads, SeedingStats& stats) {
+  std::vector<BodyParticles> slices(static_cast<std::size_t>(grid.n[2]));
+  std::vector<std::int64_t> at_centre(slices.size(), 0);
+  parallel_for(grid.n[2], threads, [&](std::int64_t iz) {
+    BodyParticles& out = slices[static_cast<std::size_t>(iz)];
+    Rng rng(seed, "texture-body", 0, static_cast<std::uint64_t>(iz));
+    auto push = [&](Vec3 p, std::int32_t t, const std::array<double, 4>& l) {
+      out.position.insert(out.position.end(), {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)});
+      out.tet.push_back(t);
+      // Clamp rounding noise (|λ| < 1e-12 below 0) and renormalise.
+      std::array<double, 4> c;
+      double sum = 0.0;
+      for (std::size_t k = 0; k < 4; ++k) sum += (c[k] = std::max(0.0, l[k]));
+      for (std::size_t k = 0; k < 4; ++k) out.barycentric.push_back(static_cast<float>(c[k] / sum));
+    };
+    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix) {
+        const auto i = static_cast<std::size_t>(grid.index(ix, iy, iz));
+        const std::int32_t home = raster.tet[i];
+        if (home < 0 || !(image[i] > 0.0f)) continue;
+        const auto count = static_cast<std::int64_t>(std::ceil(static_cast<double>(image[i]) / quantization));
+        const Vec3 c = grid.centre(ix, iy, iz);
+        for (std::int64_t k = 0; k < count; ++k) {
+          bool placed = false;
+          for (int attempt = 0; attempt < 8 && !placed; ++attempt) {
+            const Vec3 p = c + grid.voxel_um * Vec3{rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5};
+            std::array<double, 4> l;
+            const std::int32_t t = locate(mesh, neighbours, home, p, l);
+            if (t >= 0) {
+              push(p, t, l);
+              placed = true;
+            }
+          }
+          if (!placed) {
+            push(c, home, mesh.barycentric(static_cast<std::size_t>(home), c));
+            ++at_centre[static_cast<std::size_t>(iz)];
+          }
+        }
+      }
+  });
+  BodyParticles all;
+  std::size_t n = 0;
+  for (const auto& s : slices) n += s.size();
+  all.position.reserve(3 * n);
+  all.tet.reserve(n);
+  all.barycentric.reserve(4 * n);
+  for (auto& s : slices) {
+    all.position.insert(all.position.end(), s.position.begin(), s.position.end());
+    all.tet.insert(all.tet.end(), s.tet.begin(), s.tet.end());
+    all.barycentric.insert(all.barycentric.end(), s.barycentric.begin(), s.barycentric.end());
+  }
+  stats.particles = static_cast<std::int64_t>(n);
+  stats.at_centre = 0;
+  for (auto a : at_centre) stats.at_centre += a;
+  return all;
+}
+
+void advect_body_particles(BodyParticles& particles, const TetMesh& next, int threads, AdvectionStats& stats) {
+  std::vector<std::uint8_t> inverted(next.tets.size());
+  stats.inverted_tetrahedra = 0;
+  for (std::size_t t = 0; t < next.tets.size(); ++t) {
+    inverted[t] = next.signed_volume(t) <= 0.0;
+    stats.inverted_tetrahedra += inverted[t];
+  }
+  const auto n = static_cast<std::int64_t>(particles.size());
+  constexpr std::int64_t kBlock = 65536;
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::int64_t> in_inverted(static_cast<std::size_t>(blocks), 0);
+  std::vector<double> max_d(static_cast<std::size_t>(blocks), 0.0);
+  parallel_for(blocks, threads, [&](std::int64_t b) {
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      const auto u = static_cast<std::size_t>(i);
+      const auto t = static_cast<std::size_t>(particles.tet[u]);
+      std::array<double, 4> l;
+      for (std::size_t k = 0; k < 4; ++k) l[k] = particles.barycentric[4 * u + k];
+      const Vec3 p = next.point(t, l);
+      const Vec3 old{particles.position[3 * u], particles.position[3 * u + 1], particles.position[3 * u + 2]};
+      max_d[static_cast<std::size_t>(b)] = std::max(max_d[static_cast<std::size_t>(b)], norm(p - old));
+      particles.position[3 * u] = static_cast<float>(p.x);
+      particles.position[3 * u + 1] = static_cast<float>(p.y);
+      particles.position[3 * u + 2] = static_cast<float>(p.z);
+      in_inverted[static_cast<std::size_t>(b)] += inverted[t];
+    }
+  });
+  stats.particles_in_inverted = 0;
+  stats.max_displacement_um = 0.0;
+  for (std::size_t b = 0; b < in_inverted.size(); ++b) {
+    stats.particles_in_inverted += in_inverted[b];
+    stats.max_displacement_um = std::max(stats.max_displacement_um, max_d[b]);
+  }
+}
+
+void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what,
+                          double position_tolerance_um) {
+  const auto nt = static_cast<std::int32_t>(mesh.tets.size());
+  double worst = 0.0;
+  std::size_t worst_i = 0;
+  for (std::size_t i = 0; i < particles.size(); ++i) {
+    const std::int32_t t = particles.tet[i];
+    if (t < 0 || t >= nt)
+      throw InputError(fmt::format("{}: /particles/body/tetrahedron[{}] = {} is not a tetrahedron of the body mesh "
+                                   "(allowed 0 ≤ t < {}); the particle lies outside every tetrahedron",
+                                   what, i, t, nt));
+    std::array<double, 4> l;
+    double sum = 0.0;
+    for (std::size_t k = 0; k < 4; ++k) {
+      l[k] = particles.barycentric[4 * i + k];
+      if (!(l[k] >= -1e-4 && l[k] <= 1.0 + 1e-4))
+        throw InputError(fmt::format("{}: /particles/body/barycentric[{}][{}] = {} is outside [0, 1] (tolerance 1e-4): "
+                                     "the particle is outside its tetrahedron {}",
+                                     what, i, k, l[k], t));
+      sum += l[k];
+    }
+    if (std::abs(sum - 1.0) > 1e-3)
+      throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what,
+                                   i, sum));
+    const Vec3 p = mesh.point(static_cast<std::size_t>(t), l);
+    const Vec3 stored{particles.position[3 * i], particles.position[3 * i + 1], particles.position[3 * i + 2]};
+    const double d = norm(p - stored);
+    if (d > worst) worst = d, worst_i = i;
+  }
+  // float32 positions of a cell tens of µm from the origin carry ~1e-6 µm of rounding.
+  if (worst > position_tolerance_um)
+    throw InputError(fmt::format("{}: /particles/body/position[{}] is {:.3g} µm from where its tetrahedron and "
+                                 "barycentric coordinates put it in the previous deformation.h5 (allowed {} µm): the "
+                                 "texture and deformation files are not from the same run and step",
+                                 what, worst_i, worst, position_tolerance_um));
+}
+
+}  // namespace filogen::texture

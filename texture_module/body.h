@@ -1,0 +1,77 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Cell-body texture particles (paper II-C1): the texture image Ĩ of Eq. 12 at initialization, the
+// ⌈Ĩ(x)/Q⌉ particles per voxel, and their advection with the deformed body mesh.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/params.h"
+#include "texture_module/mesh.h"
+#include "texture_module/rasterize.h"
+#include "texture_module/vec.h"
+
+namespace filogen::texture {
+
+/// Body particles, each carried by one tetrahedron at fixed barycentric coordinates. The position
+/// is always Σ λ_i v_i of the current mesh, so an advection step costs O(particles) and follows the
+/// piecewise-affine interpolation of the deformation exactly.
+struct BodyParticles {
+  std::vector<float> position;        ///< [n][3] µm (x, y, z)
+  std::vector<std::int32_t> tet;      ///< [n] carrying tetrahedron
+  std::vector<float> barycentric;     ///< [n][4] λ, Σ = 1, all in [0, 1]
+  std::size_t size() const { return tet.size(); }
+};
+
+/// The cell-body texture image Ĩ(x) of Eq. 12 on `grid` (0 outside M_b):
+///   Ĩ = (α Ĩ_ci + (1 − α) Ĩ_cb) · M_b,  α = min(s, max(0, EDM − w)) / s,
+/// with Ĩ_ci = inner_intensity · ρ_ci(x) and Ĩ_cb = boundary_intensity · ρ_cb(x) (Eqs. 10, 11;
+/// perlin.h for ρ). EDM is the distance from the voxel centre to the body surface, estimated as
+/// the distance to the nearest outside voxel centre minus half a voxel (the surface lies between
+/// the last inside and the first outside centre): with the paper's w = 0.1 µm at 0.126 µm voxels
+/// the outermost voxel layer (EDM ≈ 0.063 µm) is pure cortex and the next (0.189 µm) pure inner
+/// texture. (Read literally, the raw centre-to-centre distance would leave no voxel with α = 0 at
+/// that voxel size, i.e. no cortex at all.) The noises come from the streams (seed,
+/// "texture-perlin", 0, 0) and (…, 1). `inner_coarseness_um` is C_ci already drawn for the cell.
+std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid, const TextureParams& params,
+                                      double inner_coarseness_um, std::uint64_t seed, int threads);
+
+struct SeedingStats {
+  std::int64_t particles = 0;        ///< Σ_x ⌈Ĩ(x)/Q⌉
+  std::int64_t at_centre = 0;        ///< particles placed at their voxel centre (see seed_body_particles)
+};
+/// ⌈Ĩ(x)/Q⌉ particles for every voxel of M_b, each uniform in its voxel cube, then located in
+/// the mesh by a walk from the tetrahedron of the voxel centre. A jittered point that falls
+/// outside the body (a boundary voxel is partly outside) is redrawn up to 8 times, then placed at
+/// the voxel centre, which is inside by the definition of M_b; so the count is exactly Σ⌈Ĩ/Q⌉ and
+/// every particle has a tetrahedron. Random streams (seed, "texture-body", 0, z-slice): the result
+/// does not depend on `threads`.
+BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::array<std::int32_t, 4>>& neighbours,
+                                  const BodyRaster& raster, const std::vector<float>& image, const Grid& grid,
+                                  double quantization, std::uint64_t seed, int threads, SeedingStats& stats);
+
+struct AdvectionStats {
+  std::int64_t inverted_tetrahedra = 0;  ///< tetrahedra with volume ≤ 0 in the new mesh
+  std::int64_t particles_in_inverted = 0;
+  double max_displacement_um = 0.0;
+};
+/// Moves every particle to Σ λ_i v_i of `next` (same topology as the mesh the particles were
+/// seeded in). Rule for degenerate motion: a particle never changes tetrahedron nor barycentric
+/// coordinates. A particle therefore cannot leave the body while its tetrahedron keeps a positive
+/// volume (it stays a convex combination of the tetrahedron's vertices, which are body vertices,
+/// inside the tetrahedron); if the tetrahedron inverts, the particle follows the same convex
+/// combination of the inverted vertices (continuous in time, possibly outside the body's surface
+/// where the inverted tetrahedron pokes out) and is counted in `particles_in_inverted`; when the
+/// mesh untangles later, the particle is back where it belongs. Nothing is ever lost or created.
+void advect_body_particles(BodyParticles& particles, const TetMesh& next, int threads, AdvectionStats& stats);
+
+/// Checks particles read from a texture.h5 (`what` names the file): tetrahedron indices in
+/// [0, n_tetrahedra), barycentric coordinates in [−1e-4, 1 + 1e-4] summing to 1 within 1e-3, and
+/// positions equal to Σ λ_i v_i of `mesh` within `position_tolerance_um` (the previous step's
+/// mesh: otherwise the files are not from the same run). Throws InputError naming the dataset,
+/// the particle, the value and the allowed range.
+void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what,
+                          double position_tolerance_um = 1e-3);
+
+}  // namespace filogen::texture

@@ -1,0 +1,89 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/frame.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace filogen::texture {
+
+Grid initial_field_of_view(const TetMesh& mesh, const std::vector<Branch>& branches, const TextureParams& p) {
+  const Vec3 c = mesh.centroid();
+  Vec3 reach;
+  auto extend = [&](Vec3 q) {
+    for (int a = 0; a < 3; ++a) reach[a] = std::max(reach[a], std::abs(q[a] - c[a]));
+  };
+  for (const Vec3& v : mesh.vertices) extend(v);
+  for (const Branch& b : branches)
+    for (std::size_t i = 0; i < b.points.size(); ++i) {
+      extend(b.points[i] + Vec3{b.radii[i], b.radii[i], b.radii[i]});
+      extend(b.points[i] - Vec3{b.radii[i], b.radii[i], b.radii[i]});
+    }
+  Grid g;
+  g.voxel_um = p.voxel_size_um;
+  for (int a = 0; a < 3; ++a) {
+    const double half = reach[a] + p.margin_um + (a == 2 ? p.reach_z_um : p.reach_xy_um);
+    const auto h = static_cast<std::int64_t>(std::ceil(half / g.voxel_um));
+    g.n[static_cast<std::size_t>(a)] = 2 * h + 1;
+    g.origin_um[a] = c[a] - static_cast<double>(h) * g.voxel_um;
+  }
+  return g;
+}
+
+Grid follow_field_of_view(const Grid& previous, Vec3 centroid) {
+  Grid g = previous;
+  for (int a = 0; a < 3; ++a) {
+    const double target = centroid[a] - 0.5 * static_cast<double>(g.n[static_cast<std::size_t>(a)] - 1) * g.voxel_um;
+    g.origin_um[a] = previous.origin_um[a] + g.voxel_um * std::round((target - previous.origin_um[a]) / g.voxel_um);
+  }
+  return g;
+}
+
+std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+                                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
+                                       FrameStats& stats) {
+  std::vector<std::uint16_t> labels(static_cast<std::size_t>(grid.size()), 0);
+  stats.body_voxels = 0;
+  for (std::size_t i = 0; i < labels.size(); ++i)
+    if (body.tet[i] >= 0) {
+      labels[i] = kBodyLabel;
+      ++stats.body_voxels;
+    }
+  std::vector<std::size_t> order(branches.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return branches[a].label < branches[b].label; });
+  stats.filopodium_voxels = stats.overlap_voxels = 0;
+  for (std::size_t b : order)
+    for (std::int64_t v : branch_voxels[b]) {
+      auto& l = labels[static_cast<std::size_t>(v)];
+      if (l == 0) {
+        l = branches[b].label;
+        ++stats.filopodium_voxels;
+      } else {
+        ++stats.overlap_voxels;
+      }
+    }
+  return labels;
+}
+
+std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
+                                          const std::vector<float>& filopodium_positions, const Grid& grid,
+                                          const std::vector<std::uint16_t>& labels, FrameStats& stats) {
+  std::vector<std::uint32_t> counts(static_cast<std::size_t>(grid.size()), 0);
+  stats.clipped_particles = stats.body_particles_outside_mask = 0;
+  auto bin = [&](const std::vector<float>& pos, bool body) {
+    for (std::size_t i = 0; i + 2 < pos.size(); i += 3) {
+      const std::int64_t v = grid.voxel_of({pos[i], pos[i + 1], pos[i + 2]});
+      if (v < 0) {
+        ++stats.clipped_particles;
+        continue;
+      }
+      ++counts[static_cast<std::size_t>(v)];
+      if (body && labels[static_cast<std::size_t>(v)] != kBodyLabel) ++stats.body_particles_outside_mask;
+    }
+  };
+  bin(body_positions, true);
+  bin(filopodium_positions, false);
+  return counts;
+}
+
+}  // namespace filogen::texture

@@ -1,0 +1,62 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// The field of view and the per-step images of the texture module (paper II-C3, Eq. 13).
+//
+// Field of view (our design): the phantom/label grid is isotropic with the voxel [texture]
+// voxel_size_um and keeps one shape for the whole run (the microscope's images of a run must
+// have one shape). It is sized at step 0 around the body centroid c_0: along each axis the half
+// extent is the farthest body vertex or filopodium point from c_0, plus margin_um, plus
+// reach_xy_um (x, y) or reach_z_um (z) of room for the filopodia to grow (paper: up to ~8 µm);
+// the grid is symmetric about c_0 with an odd number of voxels. Every later step the grid follows
+// the cell: its origin moves to the lattice position nearest to c_N − (n − 1)/2 · voxel, in whole
+// voxels of the step-0 lattice, so the cell's travel (5–10 µm over a run) never walks it out of
+// the frame, while the voxel lattice stays the same (a static structure is never resampled).
+// Ground truth and images follow the same crop (origin_um is written to texture.h5 and carried
+// into image.h5). Whatever still falls outside (a filopodium longer than the reach) is clipped
+// and counted in the file's /solver/field_of_view summary and a warning.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "common/params.h"
+#include "texture_module/body.h"
+#include "texture_module/filopodia.h"
+#include "texture_module/mesh.h"
+#include "texture_module/rasterize.h"
+#include "texture_module/vec.h"
+
+namespace filogen::texture {
+
+/// The step-0 grid (see the file comment).
+Grid initial_field_of_view(const TetMesh& mesh, const std::vector<Branch>& branches, const TextureParams& params);
+/// The grid of a later step: `previous`'s shape and lattice, centred on `centroid` to the voxel.
+Grid follow_field_of_view(const Grid& previous, Vec3 centroid);
+
+/// Label values (DESIGN.md, BBBC046 coding).
+inline constexpr std::uint16_t kBodyLabel = 50;
+
+struct FrameStats {
+  std::int64_t body_voxels = 0;
+  std::int64_t filopodium_voxels = 0;     ///< voxels labelled with a branch
+  std::int64_t overlap_voxels = 0;        ///< branch voxels already claimed (overlap rule)
+  std::int64_t clipped_particles = 0;     ///< particles outside the grid (not in the phantom)
+  std::int64_t body_particles_outside_mask = 0;  ///< body particles in a voxel not in M_b
+};
+
+/// The label image: the weighted sum of the mutually disjoint masks M_b and M_φ with their labels
+/// (II-C3). The masks overlap where a branch starts inside the body or inside its mother branch,
+/// or where two filopodia cross; they are made disjoint by priority: the body first, then the
+/// branches in increasing label (so a mother branch keeps the voxels a side branch shares with
+/// it, because a side branch's id j is larger than its mother's, and of two crossing filopodia
+/// the one with the smaller k). `branch_voxels[b]` are the sorted voxels of branches[b]'s M_φ.
+std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+                                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
+                                       FrameStats& stats);
+
+/// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
+/// particles binned by the voxel containing them. Also counts particles outside the grid and
+/// body particles whose voxel is not in M_b (labels non-null).
+std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
+                                          const std::vector<float>& filopodium_positions, const Grid& grid,
+                                          const std::vector<std::uint16_t>& labels, FrameStats& stats);
+
+}  // namespace filogen::texture

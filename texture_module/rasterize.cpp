@@ -1,0 +1,227 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/rasterize.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "common/parallel.h"
+
+namespace filogen::texture {
+namespace {
+
+constexpr std::int64_t kSlab = 4;  // z-slices per parallel work item
+
+std::int64_t first_at_or_above(double c) { return static_cast<std::int64_t>(std::ceil(c)); }
+std::int64_t last_at_or_below(double c) { return static_cast<std::int64_t>(std::floor(c)); }
+
+}  // namespace
+
+BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads) {
+  BodyRaster out;
+  out.tet.assign(static_cast<std::size_t>(grid.size()), -1);
+  const std::int64_t nslabs = (grid.n[2] + kSlab - 1) / kSlab;
+  // Bounding boxes in voxel index ranges, clipped; tetrahedra bucketed by slab.
+  struct Box {
+    std::int64_t lo[3], hi[3];
+  };
+  std::vector<Box> boxes(mesh.tets.size());
+  std::vector<std::vector<std::int32_t>> bucket(static_cast<std::size_t>(std::max<std::int64_t>(nslabs, 0)));
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
+    Box b;
+    bool clipped = false, empty = false;
+    for (int a = 0; a < 3; ++a) {
+      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+      for (std::int32_t v : mesh.tets[t]) {
+        const double c = grid.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
+        lo = std::min(lo, c);
+        hi = std::max(hi, c);
+      }
+      b.lo[a] = first_at_or_above(lo);
+      b.hi[a] = last_at_or_below(hi);
+      const std::int64_t n = grid.n[static_cast<std::size_t>(a)];
+      if (b.lo[a] < 0 || b.hi[a] >= n) clipped = true;
+      b.lo[a] = std::max<std::int64_t>(b.lo[a], 0);
+      b.hi[a] = std::min<std::int64_t>(b.hi[a], n - 1);
+      if (b.lo[a] > b.hi[a]) empty = true;
+    }
+    if (clipped) ++out.clipped;
+    if (empty) b.lo[2] = 1, b.hi[2] = 0;
+    boxes[t] = b;
+    if (!empty && std::abs(mesh.signed_volume(t)) >= 1e-18)
+      for (std::int64_t s = b.lo[2] / kSlab; s <= b.hi[2] / kSlab; ++s) bucket[static_cast<std::size_t>(s)].push_back(static_cast<std::int32_t>(t));
+  }
+  std::vector<std::int64_t> inside(bucket.size(), 0);
+  parallel_for(nslabs, threads, [&](std::int64_t s) {
+    const std::int64_t z0 = s * kSlab, z1 = std::min(grid.n[2], z0 + kSlab) - 1;
+    std::int64_t count = 0;
+    for (std::int32_t t : bucket[static_cast<std::size_t>(s)]) {  // ascending: the lowest index wins
+      const Box& b = boxes[static_cast<std::size_t>(t)];
+      // Affine barycentric map: λ(p) = λ(c0) + gradient · (p − c0), evaluated exactly per centre.
+      for (std::int64_t iz = std::max(z0, b.lo[2]); iz <= std::min(z1, b.hi[2]); ++iz)
+        for (std::int64_t iy = b.lo[1]; iy <= b.hi[1]; ++iy)
+          for (std::int64_t ix = b.lo[0]; ix <= b.hi[0]; ++ix) {
+            const std::int64_t idx = grid.index(ix, iy, iz);
+            if (out.tet[static_cast<std::size_t>(idx)] >= 0) continue;
+            const auto l = mesh.barycentric(static_cast<std::size_t>(t), grid.centre(ix, iy, iz));
+            if (l[0] >= -1e-12 && l[1] >= -1e-12 && l[2] >= -1e-12 && l[3] >= -1e-12) {
+              out.tet[static_cast<std::size_t>(idx)] = t;
+              ++count;
+            }
+          }
+    }
+    inside[static_cast<std::size_t>(s)] = count;
+  });
+  for (auto c : inside) out.inside += c;
+  return out;
+}
+
+namespace {
+
+/// Edge function of the (y, z)-projected edge p→q at s, exactly antisymmetric in p and q
+/// (computed in a canonical vertex order and negated when swapped).
+double edge_function(Vec3 p, Vec3 q, double sy, double sz) {
+  const bool swap = (q.y < p.y) || (q.y == p.y && q.z < p.z);
+  const Vec3 a = swap ? q : p, b = swap ? p : q;
+  const double e = (b.y - a.y) * (sz - a.z) - (b.z - a.z) * (sy - a.y);
+  return swap ? -e : e;
+}
+
+/// Top-left rule for an edge p→q of a counter-clockwise (in (y, z)) triangle: points exactly on
+/// it are inside for exactly one of the two triangles sharing it.
+bool owns_edge(Vec3 p, Vec3 q) {
+  const double dy = q.y - p.y, dz = q.z - p.z;
+  return dz < 0.0 || (dz == 0.0 && dy < 0.0);
+}
+
+struct Crossing {
+  std::int64_t row;  // iz * ny + iy
+  double x;          // voxel coordinate along x
+  int sign;          // +1 entering (normal x < 0), −1 leaving
+  bool operator<(const Crossing& o) const { return row != o.row ? row < o.row : x < o.x; }
+};
+
+}  // namespace
+
+std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid) {
+  std::vector<Crossing> crossings;
+  for (const auto& tri : s.triangles) {
+    Vec3 v[3];
+    for (int i = 0; i < 3; ++i) {
+      const Vec3 p = s.vertices[static_cast<std::size_t>(tri[static_cast<std::size_t>(i)])];
+      v[i] = {grid.coord(p, 0), grid.coord(p, 1), grid.coord(p, 2)};  // voxel coordinates
+    }
+    const double area = (v[1].y - v[0].y) * (v[2].z - v[0].z) - (v[1].z - v[0].z) * (v[2].y - v[0].y);
+    if (area == 0.0) continue;  // parallel to the rays: no crossing
+    const int sign = area > 0.0 ? -1 : +1;  // area > 0 ⇔ normal x > 0 ⇔ the ray leaves
+    if (area < 0.0) std::swap(v[1], v[2]);  // counter-clockwise in (y, z)
+    const std::int64_t y0 = std::max<std::int64_t>(0, first_at_or_above(std::min({v[0].y, v[1].y, v[2].y})));
+    const std::int64_t y1 = std::min<std::int64_t>(grid.n[1] - 1, last_at_or_below(std::max({v[0].y, v[1].y, v[2].y})));
+    const std::int64_t z0 = std::max<std::int64_t>(0, first_at_or_above(std::min({v[0].z, v[1].z, v[2].z})));
+    const std::int64_t z1 = std::min<std::int64_t>(grid.n[2] - 1, last_at_or_below(std::max({v[0].z, v[1].z, v[2].z})));
+    for (std::int64_t iz = z0; iz <= z1; ++iz)
+      for (std::int64_t iy = y0; iy <= y1; ++iy) {
+        const double sy = static_cast<double>(iy), sz = static_cast<double>(iz);
+        double e[3];
+        bool in = true;
+        for (int i = 0; i < 3 && in; ++i) {
+          const Vec3 p = v[(i + 1) % 3], q = v[(i + 2) % 3];  // edge opposite vertex i
+          e[i] = edge_function(p, q, sy, sz);
+          in = e[i] > 0.0 || (e[i] == 0.0 && owns_edge(p, q));
+        }
+        if (!in) continue;
+        const double sum = e[0] + e[1] + e[2];
+        const double x = sum != 0.0 ? (e[0] * v[0].x + e[1] * v[1].x + e[2] * v[2].x) / sum : v[0].x;
+        crossings.push_back({iz * grid.n[1] + iy, x, sign});
+      }
+  }
+  std::sort(crossings.begin(), crossings.end());
+  std::vector<std::int64_t> out;
+  for (std::size_t i = 0; i < crossings.size();) {
+    std::size_t j = i;
+    while (j < crossings.size() && crossings[j].row == crossings[i].row) ++j;
+    int winding = 0;
+    for (std::size_t k = i; k + 1 < j; ++k) {
+      winding += crossings[k].sign;
+      if (winding == 0) continue;
+      // Voxel centres strictly after crossing k and at or before crossing k+1.
+      const std::int64_t a = std::max<std::int64_t>(0, last_at_or_below(crossings[k].x) + 1);
+      const std::int64_t b = std::min<std::int64_t>(grid.n[0] - 1, last_at_or_below(crossings[k + 1].x));
+      const std::int64_t base = crossings[i].row * grid.n[0];
+      for (std::int64_t ix = a; ix <= b; ++ix) out.push_back(base + ix);
+    }
+    i = j;
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+namespace {
+
+/// 1D squared distance transform of f (0 inside the background, +inf elsewhere) along a line
+/// of n samples with spacing 1, in place (Felzenszwalb & Huttenlocher 2012, Alg. 1).
+void dt_1d(float* f, std::int64_t n, std::int64_t stride, std::vector<double>& g, std::vector<double>& d,
+           std::vector<std::int64_t>& v, std::vector<double>& z) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  for (std::int64_t i = 0; i < n; ++i) g[static_cast<std::size_t>(i)] = f[i * stride];
+  std::int64_t k = -1;
+  for (std::int64_t q = 0; q < n; ++q) {
+    const double fq = g[static_cast<std::size_t>(q)];
+    if (fq == inf) continue;
+    while (k >= 0) {
+      const std::int64_t p = v[static_cast<std::size_t>(k)];
+      const double s = ((fq + double(q) * q) - (g[static_cast<std::size_t>(p)] + double(p) * p)) / (2.0 * (q - p));
+      if (s <= z[static_cast<std::size_t>(k)]) --k;
+      else break;
+    }
+    ++k;
+    v[static_cast<std::size_t>(k)] = q;
+    z[static_cast<std::size_t>(k)] = k == 0 ? -inf : ((fq + double(q) * q) - (g[static_cast<std::size_t>(v[static_cast<std::size_t>(k - 1)])] +
+                                                                             double(v[static_cast<std::size_t>(k - 1)]) * v[static_cast<std::size_t>(k - 1)])) /
+                                                        (2.0 * (q - v[static_cast<std::size_t>(k - 1)]));
+  }
+  if (k < 0) {
+    for (std::int64_t i = 0; i < n; ++i) d[static_cast<std::size_t>(i)] = inf;
+  } else {
+    std::int64_t j = 0;
+    for (std::int64_t q = 0; q < n; ++q) {
+      while (j < k && z[static_cast<std::size_t>(j + 1)] < double(q)) ++j;
+      const double dq = double(q - v[static_cast<std::size_t>(j)]);
+      d[static_cast<std::size_t>(q)] = dq * dq + g[static_cast<std::size_t>(v[static_cast<std::size_t>(j)])];
+    }
+  }
+  for (std::int64_t i = 0; i < n; ++i) f[i * stride] = static_cast<float>(d[static_cast<std::size_t>(i)]);
+}
+
+}  // namespace
+
+std::vector<float> distance_map(const std::vector<std::uint8_t>& mask, const Grid& grid, int threads) {
+  const std::int64_t nx = grid.n[0] + 2, ny = grid.n[1] + 2, nz = grid.n[2] + 2;  // a background border
+  constexpr float inf = std::numeric_limits<float>::infinity();
+  std::vector<float> f(static_cast<std::size_t>(nx * ny * nz), 0.0f);
+  for (std::int64_t iz = 0; iz < grid.n[2]; ++iz)
+    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix)
+        if (mask[static_cast<std::size_t>(grid.index(ix, iy, iz))])
+          f[static_cast<std::size_t>(((iz + 1) * ny + iy + 1) * nx + ix + 1)] = inf;
+  auto pass = [&](std::int64_t lines, std::int64_t n, std::int64_t stride, auto start_of) {
+    parallel_for((lines + 63) / 64, threads, [&](std::int64_t block) {
+      std::vector<double> g(static_cast<std::size_t>(n)), d(static_cast<std::size_t>(n)), z(static_cast<std::size_t>(n) + 1);
+      std::vector<std::int64_t> v(static_cast<std::size_t>(n));
+      for (std::int64_t l = block * 64; l < std::min(lines, (block + 1) * 64); ++l) dt_1d(&f[static_cast<std::size_t>(start_of(l))], n, stride, g, d, v, z);
+    });
+  };
+  pass(ny * nz, nx, 1, [&](std::int64_t l) { return l * nx; });
+  pass(nx * nz, ny, nx, [&](std::int64_t l) { return (l / nx) * nx * ny + (l % nx); });
+  pass(nx * ny, nz, nx * ny, [&](std::int64_t l) { return l; });
+  std::vector<float> out(static_cast<std::size_t>(grid.size()), 0.0f);
+  for (std::int64_t iz = 0; iz < grid.n[2]; ++iz)
+    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix)
+        out[static_cast<std::size_t>(grid.index(ix, iy, iz))] =
+            static_cast<float>(std::sqrt(static_cast<double>(f[static_cast<std::size_t>(((iz + 1) * ny + iy + 1) * nx + ix + 1)])) * grid.voxel_um);
+  return out;
+}
+
+}  // namespace filogen::texture
