@@ -1,0 +1,193 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Rasterization of the body mesh (M_b) and of branch surfaces (M_φ), point location, and the
+// Euclidean distance map, against analytic volumes and brute force.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "common/error.h"
+#include "common/h5.h"
+#include "common/rng.h"
+#include "tests/support/expect.h"
+#include "tests/support/temp_dir.h"
+#include "texture_module/filopodia.h"
+#include "texture_module/rasterize.h"
+#include "texture_module/synthetic.h"
+
+using namespace filogen;
+using namespace filogen::texture;
+
+namespace {
+
+/// A grid of voxel `h` holding [lo, hi] (x, y, z), its origin shifted off the mesh lattice.
+Grid box_grid(Vec3 lo, Vec3 hi, double h) {
+  Grid g;
+  g.voxel_um = h;
+  for (int a = 0; a < 3; ++a) {
+    g.origin_um[a] = lo[a] + 0.37 * h;
+    g.n[static_cast<std::size_t>(a)] = static_cast<std::int64_t>(std::ceil((hi[a] - lo[a]) / h)) + 1;
+  }
+  return g;
+}
+
+}  // namespace
+
+// The ellipsoid's voxel count times the voxel volume against the mesh volume: the error of a
+// centre-sampled rasterization is O(surface · h) with cancelling signs, well below 1 % here.
+TEST(RasterizeTetrahedra, EllipsoidVolumeWithinOnePercentAtFineVoxel) {
+  constexpr double kTolerance = 0.01;
+  const TetMesh mesh = ellipsoid_mesh(3.0, 2.0, 1.5, 14, {0.3, -0.2, 0.1});
+  const Grid g = box_grid({-3.0, -2.5, -1.6}, {3.5, 2.0, 1.8}, 0.04);
+  const BodyRaster r = rasterize_tetrahedra(mesh, g, 2);
+  const double raster_volume = static_cast<double>(r.inside) * std::pow(g.voxel_um, 3);
+  EXPECT_NEAR(raster_volume / mesh.volume(), 1.0, kTolerance);
+  EXPECT_EQ(r.clipped, 0);
+  // The polyhedral mesh itself is close to the analytic ellipsoid (inscribed, from below).
+  const double analytic = 4.0 / 3.0 * M_PI * 3.0 * 2.0 * 1.5;
+  EXPECT_LT(mesh.volume(), analytic);
+  EXPECT_GT(mesh.volume(), 0.97 * analytic);
+}
+
+TEST(RasterizeTetrahedra, EachInsideVoxelCentreIsInItsTetrahedronAndResultIsThreadIndependent) {
+  const TetMesh mesh = ellipsoid_mesh(2.0, 1.5, 1.0, 6);
+  const Grid g = box_grid({-2.1, -1.6, -1.1}, {2.1, 1.6, 1.1}, 0.1);
+  const BodyRaster one = rasterize_tetrahedra(mesh, g, 1), two = rasterize_tetrahedra(mesh, g, 2);
+  EXPECT_EQ(one.tet, two.tet);
+  std::int64_t checked = 0;
+  for (std::int64_t iz = 0; iz < g.n[2]; ++iz)
+    for (std::int64_t iy = 0; iy < g.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < g.n[0]; ++ix) {
+        const std::int32_t t = one.tet[static_cast<std::size_t>(g.index(ix, iy, iz))];
+        std::array<double, 4> l;
+        const std::int32_t brute = locate_brute_force(mesh, g.centre(ix, iy, iz), l);
+        EXPECT_EQ(t, brute) << ix << " " << iy << " " << iz;  // lowest index containing the centre
+        ++checked;
+      }
+  EXPECT_GT(checked, 1000);
+}
+
+TEST(Locate, WalkFindsTheTetrahedronAndAPointOutsideEveryTetrahedronGivesMinusOne) {
+  const TetMesh mesh = ellipsoid_mesh(2.0, 1.5, 1.0, 5);
+  const auto nb = face_neighbours(mesh);
+  Rng rng(1, "test", 0, 0);
+  for (int i = 0; i < 200; ++i) {
+    const Vec3 p{rng.uniform(-2.0, 2.0), rng.uniform(-1.5, 1.5), rng.uniform(-1.0, 1.0)};
+    if (p.x * p.x / 4.0 + p.y * p.y / 2.25 + p.z * p.z > 0.8) continue;  // inside the inscribed polyhedron
+    std::array<double, 4> l, lb;
+    const std::int32_t brute = locate_brute_force(mesh, p, lb);
+    ASSERT_GE(brute, 0);
+    const std::int32_t walked = locate(mesh, nb, 0, p, l, 1000);
+    ASSERT_GE(walked, 0);
+    const Vec3 back = mesh.point(static_cast<std::size_t>(walked), l);
+    EXPECT_NEAR(norm(back - p), 0.0, 1e-12);
+  }
+  std::array<double, 4> l;
+  EXPECT_EQ(locate_brute_force(mesh, {5.0, 0.0, 0.0}, l), -1);
+  EXPECT_EQ(locate(mesh, nb, 0, {5.0, 0.0, 0.0}, l, 1000), -1);
+}
+
+TEST(ReadBodyMesh, AnEmptyMeshIsAClearError) {
+  filogen::testing::TempDir dir("filogen-texture");
+  h5::Provenance p;
+  p.module = "test";
+  {
+    h5::Writer w(dir / "deformation.h5", FileKind::deformation, p);
+    w.write("/cell/vertices", std::vector<double>{}, {0, 3});
+    w.write("/cell/rest_vertices", std::vector<double>{}, {0, 3});
+    w.write("/cell/velocities", std::vector<double>{}, {0, 3});
+    w.write("/cell/tetrahedra", std::vector<std::int32_t>{}, {0, 4});
+    w.write("/cell/centroid", std::vector<double>{0, 0, 0}, {3});
+    w.write("/filopodia/nodes/id", std::vector<std::int64_t>{}, {0});
+    w.write("/filopodia/nodes/position", std::vector<double>{}, {0, 3});
+    w.write("/filopodia/nodes/orientation", std::vector<double>{}, {0, 4});
+    w.write("/filopodia/nodes/velocity", std::vector<double>{}, {0, 6});
+    w.write("/filopodia/nodes/radius", std::vector<double>{}, {0});
+    w.write("/filopodia/nodes/filopodium", std::vector<std::int32_t>{}, {0});
+    w.write("/filopodia/nodes/branch", std::vector<std::int32_t>{}, {0});
+    w.write("/filopodia/nodes/parent", std::vector<std::int32_t>{}, {0});
+    w.commit();
+  }
+  const h5::Reader r(dir / "deformation.h5", FileKind::deformation);
+  try {
+    read_body_mesh(r, "--deformation x.h5");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "--deformation x.h5");
+    EXPECT_CONTAINS(e.what(), "body mesh is empty");
+  }
+  EXPECT_TRUE(read_branches(r, "x").empty());
+}
+
+TEST(DistanceMap, EqualsBruteForceEuclideanDistanceToTheNearestOutsideCentre) {
+  Grid g;
+  g.voxel_um = 0.2;
+  g.n = {13, 9, 7};
+  std::vector<std::uint8_t> mask(static_cast<std::size_t>(g.size()));
+  Rng rng(3, "test", 0, 0);
+  for (auto& m : mask) m = rng.uniform() < 0.8;
+  const auto d = distance_map(mask, g, 2);
+  for (std::int64_t iz = 0; iz < g.n[2]; ++iz)
+    for (std::int64_t iy = 0; iy < g.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < g.n[0]; ++ix) {
+        const auto i = static_cast<std::size_t>(g.index(ix, iy, iz));
+        double best = 1e30;
+        // The grid's outside counts as background: the nearest border position.
+        for (std::int64_t z = -1; z <= g.n[2]; ++z)
+          for (std::int64_t y = -1; y <= g.n[1]; ++y)
+            for (std::int64_t x = -1; x <= g.n[0]; ++x) {
+              const bool in_grid = x >= 0 && y >= 0 && z >= 0 && x < g.n[0] && y < g.n[1] && z < g.n[2];
+              if (in_grid && mask[static_cast<std::size_t>(g.index(x, y, z))]) continue;
+              best = std::min(best, std::sqrt(double((x - ix) * (x - ix) + (y - iy) * (y - iy) + (z - iz) * (z - iz))));
+            }
+        const double expected = mask[i] ? best * g.voxel_um : 0.0;
+        ASSERT_NEAR(d[i], expected, 1e-5) << ix << " " << iy << " " << iz;
+      }
+}
+
+// A straight tilted branch of constant radius: its decagonal prism of volume
+// ½·10·r²·sin 36° · L against the voxel count, at a fine voxel.
+TEST(RasterizeSurface, StraightBranchVolumeMatchesTheDecagonalPrism) {
+  constexpr double kTolerance = 0.02;
+  const double r = 0.4, L = 3.0;
+  const Branch b = straight_branch(1, 0, {0.1, 0.2, 0.3}, {1.0, 0.6, 0.3}, L, r, r);
+  const Surface s = branch_surface(b, 0.1);
+  const Grid g = box_grid({-0.6, -0.6, -0.6}, {3.4, 2.6, 1.6}, 0.03);
+  const auto voxels = rasterize_surface(s, g);
+  const double volume = static_cast<double>(voxels.size()) * std::pow(g.voxel_um, 3);
+  const double prism = 0.5 * 10.0 * r * r * std::sin(2.0 * M_PI / 10.0) * L;
+  EXPECT_NEAR(volume / prism, 1.0, kTolerance);
+  // Every voxel is within r of the axis and between the caps.
+  const Vec3 d = normalized({1.0, 0.6, 0.3});
+  for (std::int64_t v : voxels) {
+    const std::int64_t ix = v % g.n[0], iy = (v / g.n[0]) % g.n[1], iz = v / (g.n[0] * g.n[1]);
+    const Vec3 q = g.centre(ix, iy, iz) - Vec3{0.1, 0.2, 0.3};
+    const double along = dot(q, d);
+    EXPECT_GE(along, -1e-9);
+    EXPECT_LE(along, L + 1e-9);
+    EXPECT_LE(norm(q - along * d), r + 1e-9);
+  }
+}
+
+// An axis-aligned branch whose vertices fall exactly on voxel-centre rays: the top-left rule
+// counts shared edges once, so the surface stays watertight for the rays (no streaks).
+TEST(RasterizeSurface, RaysThroughVerticesAndEdgesAreCountedOnce) {
+  const Branch b = straight_branch(1, 0, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, 2.0, 0.5, 0.5, 0.5);
+  const Surface s = branch_surface(b, 0.5);
+  Grid g;
+  g.voxel_um = 0.25;
+  g.origin_um = {-1.0, -1.0, -1.0};
+  g.n = {17, 9, 9};
+  const auto voxels = rasterize_surface(s, g);
+  // Inside voxels form, in every row, one run between the caps: no voxel beyond the caps.
+  for (std::int64_t v : voxels) {
+    const double x = g.centre(v % g.n[0], 0, 0).x;
+    EXPECT_GE(x, -1e-12);
+    EXPECT_LE(x, 2.0 + 1e-12);
+  }
+  // The centre row (through the axis) is inside from x = 0 to 2 inclusive-or-exclusive, at least 7 voxels.
+  std::int64_t centre_row = 0;
+  for (std::int64_t v : voxels)
+    if ((v / g.n[0]) == 4 * g.n[1] + 4) ++centre_row;
+  EXPECT_GE(centre_row, 7);
+  EXPECT_LE(centre_row, 9);
+}

@@ -1,0 +1,56 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/synthetic.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace filogen::texture {
+
+TetMesh ellipsoid_mesh(double a, double b, double c, int cells, Vec3 centre, const std::function<double(Vec3)>& radial) {
+  TetMesh m;
+  const int n = cells + 1;
+  auto id = [&](int i, int j, int k) { return static_cast<std::int32_t>((k * n + j) * n + i); };
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        Vec3 p{-1.0 + 2.0 * i / cells, -1.0 + 2.0 * j / cells, -1.0 + 2.0 * k / cells};
+        const double l2 = norm(p), linf = std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+        if (l2 > 0.0) p = (linf / l2) * p;
+        if (radial && l2 > 0.0) p = radial(normalized(p)) * p;
+        m.vertices.push_back(centre + Vec3{a * p.x, b * p.y, c * p.z});
+      }
+  static const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  for (int k = 0; k < cells; ++k)
+    for (int j = 0; j < cells; ++j)
+      for (int i = 0; i < cells; ++i)
+        for (const auto& perm : perms) {
+          int x[3] = {i, j, k};
+          std::array<std::int32_t, 4> t;
+          t[0] = id(x[0], x[1], x[2]);
+          for (int s = 0; s < 3; ++s) {
+            ++x[perm[s]];
+            t[static_cast<std::size_t>(s + 1)] = id(x[0], x[1], x[2]);
+          }
+          m.tets.push_back(t);
+          if (m.signed_volume(m.tets.size() - 1) < 0.0) std::swap(m.tets.back()[2], m.tets.back()[3]);
+        }
+  return m;
+}
+
+Branch straight_branch(std::int32_t filopodium, std::int32_t branch, Vec3 base, Vec3 direction, double length_um,
+                       double r_base_um, double r_tip_um, double node_spacing_um) {
+  Branch b;
+  b.filopodium = filopodium;
+  b.branch = branch;
+  b.label = static_cast<std::uint16_t>(100 * filopodium + branch);
+  const Vec3 d = normalized(direction);
+  const auto nodes = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(length_um / node_spacing_um - 1e-9)));
+  for (std::int64_t i = 0; i <= nodes; ++i) {
+    const double s = std::min(length_um, static_cast<double>(i) * node_spacing_um);
+    b.points.push_back(base + s * d);
+    b.radii.push_back(r_base_um + (r_tip_um - r_base_um) * s / length_um);
+  }
+  return b;
+}
+
+}  // namespace filogen::texture
