@@ -1,0 +1,278 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Body texture (paper II-C1): Eq. 12 image, ⌈Ĩ/Q⌉ particles, exact advection with the mesh,
+// inverted tetrahedra, and frame-to-frame coherence.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "common/error.h"
+#include "tests/support/expect.h"
+#include "texture_module/body.h"
+#include "texture_module/frame.h"
+#include "texture_module/perlin.h"
+#include "texture_module/synthetic.h"
+#include "texture_module/texture.h"
+
+using namespace filogen;
+using namespace filogen::texture;
+
+namespace {
+
+Params test_params(std::int64_t seed = 11) {
+  Params p;
+  p.run.seed = seed;
+  p.texture.voxel_size_um = 0.15;
+  p.texture.margin_um = 0.5;
+  p.texture.reach_xy_um = 0.5;
+  p.texture.reach_z_um = 0.5;
+  p.texture.boundary_width_um = 0.15;
+  p.texture.transition_width_um = 0.1;
+  return p;
+}
+
+const TetMesh& ellipsoid() {
+  static const TetMesh m = ellipsoid_mesh(4.0, 3.0, 2.0, 10, {1.0, 2.0, 0.5});
+  return m;
+}
+
+/// Normalized cross-correlation of two images over the voxels where `where` is set.
+double ncc(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b, const std::vector<std::uint8_t>& where) {
+  double ma = 0, mb = 0, n = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (where[i]) ma += a[i], mb += b[i], ++n;
+  ma /= n, mb /= n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (where[i]) {
+      const double da = a[i] - ma, db = b[i] - mb;
+      sab += da * db, saa += da * da, sbb += db * db;
+    }
+  return sab / std::sqrt(saa * sbb);
+}
+
+/// The image seen at the microscope's resolution: a separable Gaussian blur (σ in voxels, 3σ support).
+std::vector<std::uint32_t> blurred(const std::vector<std::uint32_t>& in, const Grid& g, double sigma) {
+  const int r = static_cast<int>(std::ceil(3 * sigma));
+  std::vector<double> w(static_cast<std::size_t>(2 * r + 1));
+  for (int i = -r; i <= r; ++i) w[static_cast<std::size_t>(i + r)] = std::exp(-0.5 * i * i / (sigma * sigma));
+  std::vector<double> a(in.begin(), in.end()), b(a.size());
+  const std::int64_t stride[3] = {1, g.n[0], g.n[0] * g.n[1]};
+  for (int axis = 0; axis < 3; ++axis) {
+    for (std::int64_t iz = 0; iz < g.n[2]; ++iz)
+      for (std::int64_t iy = 0; iy < g.n[1]; ++iy)
+        for (std::int64_t ix = 0; ix < g.n[0]; ++ix) {
+          const std::int64_t c[3] = {ix, iy, iz};
+          double s = 0;
+          for (int k = -r; k <= r; ++k) {
+            const std::int64_t q = c[axis] + k;
+            if (q < 0 || q >= g.n[static_cast<std::size_t>(axis)]) continue;
+            s += w[static_cast<std::size_t>(k + r)] * a[static_cast<std::size_t>(g.index(ix, iy, iz) + k * stride[axis])];
+          }
+          b[static_cast<std::size_t>(g.index(ix, iy, iz))] = s;
+        }
+    std::swap(a, b);
+  }
+  std::vector<std::uint32_t> out(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) out[i] = static_cast<std::uint32_t>(std::lround(1000.0 * a[i]));
+  return out;
+}
+
+TetMesh transformed(const TetMesh& m, const std::function<Vec3(Vec3)>& f) {
+  TetMesh out = m;
+  for (auto& v : out.vertices) v = f(v);
+  return out;
+}
+
+}  // namespace
+
+TEST(Perlin, ValuesInUnitRangeDeterministicAndShiftedPerStream) {
+  Rng a(1, "texture-perlin", 0, 0), b(1, "texture-perlin", 0, 0), c(2, "texture-perlin", 0, 0);
+  const PerlinNoise na({1.0, 0.3, 1.0, 6.0}, a), nb({1.0, 0.3, 1.0, 6.0}, b), nc({1.0, 0.3, 1.0, 6.0}, c);
+  double sum = 0, sum2 = 0, diff = 0;
+  const int n = 4000;
+  Rng pts(5, "test", 0, 0);
+  for (int i = 0; i < n; ++i) {
+    const Vec3 x{pts.uniform(-10, 10), pts.uniform(-10, 10), pts.uniform(-3, 3)};
+    const double v = na(x);
+    ASSERT_GE(v, 0.0);
+    ASSERT_LE(v, 1.0);
+    EXPECT_EQ(v, nb(x));
+    diff += std::abs(v - nc(x));
+    sum += v, sum2 += v * v;
+  }
+  const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_NEAR(mean, 0.5, 0.05);  // gradient noise has zero mean
+  EXPECT_GT(sd, 0.05);           // and a visible contrast at Fl = 1
+  EXPECT_GT(diff / n, 0.05);     // another seed, another texture (the random shift S[·])
+  // Flicker 0 is flat grey; coarseness magnifies: ρ_C(C·x) is the same field as ρ_1(x).
+  Rng d(1, "texture-perlin", 0, 0), e(1, "texture-perlin", 0, 0);
+  const PerlinNoise flat({1.0, 0.3, 0.0, 6.0}, d), coarse({2.5, 0.3, 1.0, 6.0}, e);
+  EXPECT_EQ(flat({1.3, 2.7, 0.2}), 0.5);
+  EXPECT_NEAR(coarse({2.5 * 1.3, 2.5 * 2.7, 2.5 * 0.2}), na({1.3, 2.7, 0.2}), 1e-12);
+}
+
+TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahedron) {
+  const Params p = test_params();
+  const TextureFrame f = initialize_texture(ellipsoid(), {}, p, 2);
+  const BodyRaster raster = rasterize_tetrahedra(ellipsoid(), f.grid, 2);
+  const auto image = body_texture_image(raster, f.grid, p.texture, 1.0, static_cast<std::uint64_t>(p.run.seed), 1);
+  std::int64_t expected = 0;
+  for (float v : image) expected += static_cast<std::int64_t>(std::ceil(v / p.texture.quantization));
+  EXPECT_EQ(static_cast<std::int64_t>(f.body.size()), expected);
+  EXPECT_EQ(f.seeding.particles, expected);
+  EXPECT_GT(expected, raster.inside);  // the cortex carries several per voxel
+  // Positions are Σλv of their tetrahedron, λ ∈ [0, 1], and each particle stays in its voxel.
+  EXPECT_NO_THROW(check_body_particles(f.body, ellipsoid(), "test", 1e-5));
+  for (std::size_t i = 0; i < f.body.size(); ++i)
+    for (std::size_t k = 0; k < 4; ++k) {
+      ASSERT_GE(f.body.barycentric[4 * i + k], 0.0f);
+      ASSERT_LE(f.body.barycentric[4 * i + k], 1.0f);
+    }
+  // The phantom holds every particle: Σ counts = n.
+  std::int64_t total = 0;
+  for (auto c : f.phantom) total += c;
+  EXPECT_EQ(total, expected);
+  EXPECT_EQ(f.stats.clipped_particles, 0);
+  // Cortex brighter than the inside (Eq. 12 with boundary_intensity > inner_intensity).
+  std::vector<std::uint8_t> mask(raster.tet.size());
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
+  const auto edm = distance_map(mask, f.grid, 1);
+  double outer = 0, inner = 0, n_outer = 0, n_inner = 0;
+  for (std::size_t i = 0; i < mask.size(); ++i) {
+    if (!mask[i]) continue;
+    if (edm[i] < 1.01 * f.grid.voxel_um) outer += image[i], ++n_outer;
+    else if (edm[i] > 3 * f.grid.voxel_um) inner += image[i], ++n_inner;
+  }
+  EXPECT_GT(outer / n_outer, 1.5 * inner / n_inner);
+}
+
+TEST(BodyTexture, ThreadCountDoesNotChangeTheParticles) {
+  const Params p = test_params();
+  const TextureFrame a = initialize_texture(ellipsoid(), {}, p, 1), b = initialize_texture(ellipsoid(), {}, p, 2);
+  EXPECT_EQ(a.body.position, b.body.position);
+  EXPECT_EQ(a.body.tet, b.body.tet);
+  EXPECT_EQ(a.body.barycentric, b.body.barycentric);
+  EXPECT_EQ(a.phantom, b.phantom);
+}
+
+// p' = A p + b for every vertex moves every particle to A p + b: barycentric interpolation is
+// exact for affine maps (float32 storage: ~1e-6 µm at these coordinates).
+TEST(Advection, ParticlesMoveExactlyWithAnAffineMotionOfTheMesh) {
+  constexpr double kTolerance = 2e-5;  // µm
+  const Params p = test_params();
+  TextureFrame f = initialize_texture(ellipsoid(), {}, p, 2);
+  auto affine = [](Vec3 v) {
+    return Vec3{1.05 * v.x + 0.1 * v.y - 0.02 * v.z + 0.7, -0.08 * v.x + 0.97 * v.y + 0.03 * v.z - 0.4,
+                0.01 * v.x + 0.02 * v.y + 1.02 * v.z + 0.25};
+  };
+  const std::vector<float> before = f.body.position;
+  const TetMesh moved = transformed(ellipsoid(), affine);
+  TextureFrame g = advance_texture(std::move(f), moved, {}, p, 2);
+  ASSERT_EQ(g.body.size() * 3, before.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < g.body.size(); ++i) {
+    const Vec3 e = affine({before[3 * i], before[3 * i + 1], before[3 * i + 2]});
+    worst = std::max(worst, norm(e - Vec3{g.body.position[3 * i], g.body.position[3 * i + 1], g.body.position[3 * i + 2]}));
+  }
+  EXPECT_LT(worst, kTolerance);
+  EXPECT_EQ(g.advection.inverted_tetrahedra, 0);
+  EXPECT_EQ(g.stats.clipped_particles, 0);  // the field of view followed the translation
+}
+
+// The documented rule: a particle keeps its tetrahedron and barycentric coordinates; when the
+// tetrahedron inverts it follows the same convex combination of the inverted vertices, and it is
+// counted; when the mesh untangles it is back where it belongs.
+TEST(Advection, AParticleOfAnInvertedTetrahedronKeepsItsBarycentricCoordinates) {
+  TetMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  m.tets = {{0, 1, 2, 3}};
+  BodyParticles particles;
+  particles.position = {0.2f, 0.3f, 0.4f};
+  particles.tet = {0};
+  particles.barycentric = {0.1f, 0.2f, 0.3f, 0.4f};
+  ASSERT_NO_THROW(check_body_particles(particles, m, "test"));
+  TetMesh inverted = m;
+  inverted.vertices[3] = {0.1, 0.1, -1.0};  // vertex 3 pushed through the opposite face
+  ASSERT_LT(inverted.signed_volume(0), 0.0);
+  AdvectionStats stats;
+  advect_body_particles(particles, inverted, 1, stats);
+  EXPECT_EQ(stats.inverted_tetrahedra, 1);
+  EXPECT_EQ(stats.particles_in_inverted, 1);
+  const Vec3 expected = inverted.point(0, {0.1, 0.2, 0.3, 0.4});
+  EXPECT_NEAR(particles.position[2], expected.z, 1e-6);
+  EXPECT_LT(particles.position[2], 0.0f);  // it left the original body, as its tetrahedron did
+  EXPECT_EQ(particles.tet[0], 0);
+  advect_body_particles(particles, m, 1, stats);  // untangled: back in place
+  EXPECT_EQ(stats.inverted_tetrahedra, 0);
+  EXPECT_NEAR(particles.position[0], 0.2f, 1e-6);
+  EXPECT_NEAR(particles.position[1], 0.3f, 1e-6);
+  EXPECT_NEAR(particles.position[2], 0.4f, 1e-6);
+}
+
+TEST(Advection, ParticlesOutsideEveryTetrahedronOrFromAnotherRunAreClearErrors) {
+  const TetMesh& m = ellipsoid();
+  BodyParticles bad;
+  bad.position = {0, 0, 0};
+  bad.tet = {static_cast<std::int32_t>(m.tets.size())};
+  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.25f};
+  try {
+    check_body_particles(bad, m, "--texture t.h5");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "--texture t.h5: /particles/body/tetrahedron[0]");
+    EXPECT_CONTAINS(e.what(), "outside every tetrahedron");
+  }
+  bad.tet = {0};
+  bad.barycentric = {1.5f, -0.5f, 0.0f, 0.0f};
+  try {
+    check_body_particles(bad, m, "t");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "/particles/body/barycentric[0][0] = 1.5");
+  }
+  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.25f};
+  bad.position = {100.0f, 0.0f, 0.0f};
+  try {
+    check_body_particles(bad, m, "t");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "not from the same run");
+  }
+}
+
+// Coherence: a smooth deformation with at most 0.05 µm (a third of a voxel) of displacement, seen
+// at the microscope's resolution (Gaussian σ = 1 voxel = 0.15 µm, between the lateral and axial
+// PSF widths), over the body's interior (deeper than 0.45 µm, where only the Perlin texture
+// varies — the bright cortex would correlate any two textures on the same body). A texture
+// redrawn with another seed on the same body and grid is the no-coherence baseline: it scores
+// 0.05 there, and the advected texture 0.96 (measured; the loss is particles crossing voxel
+// faces). Threshold 0.8 sits well between the two; raw voxel counts are not used because with
+// 1–2 particles per inner voxel their NCC is dominated by which voxel a jittered particle lands
+// in (measured raw NCC ≈ 0.47 coherent vs 0.31 redrawn, over all body voxels).
+TEST(Coherence, BodyTextureStaysCorrelatedUnderASmallDeformation) {
+  constexpr double kCoherent = 0.8, kRedrawn = 0.3;
+  const Params p = test_params();
+  TextureFrame f0 = initialize_texture(ellipsoid(), {}, p, 2);
+  const auto phantom0 = f0.phantom;
+  const Grid grid0 = f0.grid;
+  const BodyRaster raster = rasterize_tetrahedra(ellipsoid(), grid0, 2);
+  std::vector<std::uint8_t> mask(raster.tet.size());
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
+  const auto edm = distance_map(mask, grid0, 2);
+  std::vector<std::uint8_t> interior(mask.size());
+  for (std::size_t i = 0; i < mask.size(); ++i) interior[i] = edm[i] > 0.45;
+  const TetMesh deformed = transformed(ellipsoid(), [](Vec3 v) {
+    return v + 0.05 * Vec3{std::sin(0.5 * v.y), std::cos(0.4 * v.x), 0.5 * std::sin(0.3 * (v.x + v.y))};
+  });
+  TextureFrame f1 = advance_texture(std::move(f0), deformed, {}, p, 2);
+  ASSERT_EQ(f1.grid.n, grid0.n);
+  ASSERT_LT(norm(f1.grid.origin_um - grid0.origin_um), 1e-9);
+  const TextureFrame other = initialize_texture(ellipsoid(), {}, test_params(99), 2);
+  ASSERT_EQ(other.grid.n, grid0.n);
+  const auto b0 = blurred(phantom0, grid0, 1.0);
+  const double coherent = ncc(b0, blurred(f1.phantom, grid0, 1.0), interior);
+  const double redrawn = ncc(b0, blurred(other.phantom, grid0, 1.0), interior);
+  std::printf("interior NCC at sigma = 1 voxel: advected %.3f, redrawn %.3f\n", coherent, redrawn);
+  EXPECT_GT(coherent, kCoherent);
+  EXPECT_LT(std::abs(redrawn), kRedrawn);
+}
