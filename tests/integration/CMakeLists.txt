@@ -25,3 +25,5 @@ function(filogen_module_test name module)
 endfunction()
 filogen_module_test(test_geometry_module filogen-geometry)
 filogen_module_test(test_microscope_module filogen-microscope)
+filogen_module_test(test_texture_module filogen-texture)
+target_link_libraries(test_texture_module PRIVATE filogen_texture)  # synthetic scenes
