@@ -6,3 +6,7 @@ target_compile_definitions(filogen-bench-growth PRIVATE FILOGEN_SOURCE_DIR="${PR
 add_executable(filogen-bench-microscope bench_microscope.cpp)
 target_link_libraries(filogen-bench-microscope PRIVATE filogen_microscope)
 target_compile_definitions(filogen-bench-microscope PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(filogen-bench-texture bench_texture.cpp)
+target_link_libraries(filogen-bench-texture PRIVATE filogen_texture)
+target_compile_definitions(filogen-bench-texture PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

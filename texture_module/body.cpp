@@ -17,19 +17,21 @@ std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid
                                       double inner_coarseness_um, std::uint64_t seed, int threads) {
   std::vector<std::uint8_t> mask(raster.tet.size());
   for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
-  const std::vector<float> edm = distance_map(mask, grid, threads);
+  const Grid& box = raster.box;
+  (void)grid;
+  const std::vector<float> edm = distance_map(mask, box, threads);
   Rng inner_rng(seed, "texture-perlin", 0, 0), boundary_rng(seed, "texture-perlin", 0, 1);
   const PerlinNoise inner({inner_coarseness_um, p.inner_smoothness, p.inner_flicker, p.inner_fineness}, inner_rng);
   const PerlinNoise boundary({p.boundary_coarseness, p.boundary_smoothness, p.boundary_flicker, p.boundary_fineness},
                              boundary_rng);
   std::vector<float> image(mask.size(), 0.0f);
-  const double w = p.boundary_width_um, s = p.transition_width_um, half = 0.5 * grid.voxel_um;
-  parallel_for(grid.n[2], threads, [&](std::int64_t iz) {
-    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
-      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix) {
-        const auto i = static_cast<std::size_t>(grid.index(ix, iy, iz));
+  const double w = p.boundary_width_um, s = p.transition_width_um, half = 0.5 * box.voxel_um;
+  parallel_for(box.n[2], threads, [&](std::int64_t iz) {
+    for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < box.n[0]; ++ix) {
+        const auto i = static_cast<std::size_t>(box.index(ix, iy, iz));
         if (!mask[i]) continue;
-        const Vec3 x = grid.centre(ix, iy, iz);
+        const Vec3 x = box.centre(ix, iy, iz);
         const double depth = std::max(0.0, static_cast<double>(edm[i]) - half);
         const double alpha = std::min(s, std::max(0.0, depth - w)) / s;
         double v = 0.0;
@@ -44,11 +46,13 @@ std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid
 BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::array<std::int32_t, 4>>& neighbours,
                                   const BodyRaster& raster, const std::vector<float>& image, const Grid& grid,
                                   double quantization, std::uint64_t seed, int threads, SeedingStats& stats) {
-  std::vector<BodyParticles> slices(static_cast<std::size_t>(grid.n[2]));
+  const Grid& box = raster.box;
+  (void)grid;
+  std::vector<BodyParticles> slices(static_cast<std::size_t>(box.n[2]));
   std::vector<std::int64_t> at_centre(slices.size(), 0);
-  parallel_for(grid.n[2], threads, [&](std::int64_t iz) {
+  parallel_for(box.n[2], threads, [&](std::int64_t iz) {
     BodyParticles& out = slices[static_cast<std::size_t>(iz)];
-    Rng rng(seed, "texture-body", 0, static_cast<std::uint64_t>(iz));
+    Rng rng(seed, "texture-body", 0, static_cast<std::uint64_t>(iz + raster.offset[2]));
     auto push = [&](Vec3 p, std::int32_t t, const std::array<double, 4>& l) {
       out.position.insert(out.position.end(), {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)});
       out.tet.push_back(t);
@@ -58,17 +62,17 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
       for (std::size_t k = 0; k < 4; ++k) sum += (c[k] = std::max(0.0, l[k]));
       for (std::size_t k = 0; k < 4; ++k) out.barycentric.push_back(static_cast<float>(c[k] / sum));
     };
-    for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
-      for (std::int64_t ix = 0; ix < grid.n[0]; ++ix) {
-        const auto i = static_cast<std::size_t>(grid.index(ix, iy, iz));
+    for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < box.n[0]; ++ix) {
+        const auto i = static_cast<std::size_t>(box.index(ix, iy, iz));
         const std::int32_t home = raster.tet[i];
         if (home < 0 || !(image[i] > 0.0f)) continue;
         const auto count = static_cast<std::int64_t>(std::ceil(static_cast<double>(image[i]) / quantization));
-        const Vec3 c = grid.centre(ix, iy, iz);
+        const Vec3 c = box.centre(ix, iy, iz);
         for (std::int64_t k = 0; k < count; ++k) {
           bool placed = false;
           for (int attempt = 0; attempt < 8 && !placed; ++attempt) {
-            const Vec3 p = c + grid.voxel_um * Vec3{rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5};
+            const Vec3 p = c + box.voxel_um * Vec3{rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5};
             std::array<double, 4> l;
             const std::int32_t t = locate(mesh, neighbours, home, p, l);
             if (t >= 0) {

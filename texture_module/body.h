@@ -24,7 +24,7 @@ struct BodyParticles {
   std::size_t size() const { return tet.size(); }
 };
 
-/// The cell-body texture image Ĩ(x) of Eq. 12 on `grid` (0 outside M_b):
+/// The cell-body texture image Ĩ(x) of Eq. 12 on the raster's box (raster.box, 0 outside M_b):
 ///   Ĩ = (α Ĩ_ci + (1 − α) Ĩ_cb) · M_b,  α = min(s, max(0, EDM − w)) / s,
 /// with Ĩ_ci = inner_intensity · ρ_ci(x) and Ĩ_cb = boundary_intensity · ρ_cb(x) (Eqs. 10, 11;
 /// perlin.h for ρ). EDM is the distance from the voxel centre to the body surface, estimated as
@@ -41,7 +41,7 @@ struct SeedingStats {
   std::int64_t particles = 0;        ///< Σ_x ⌈Ĩ(x)/Q⌉
   std::int64_t at_centre = 0;        ///< particles placed at their voxel centre (see seed_body_particles)
 };
-/// ⌈Ĩ(x)/Q⌉ particles for every voxel of M_b, each uniform in its voxel cube, then located in
+/// ⌈Ĩ(x)/Q⌉ particles for every voxel of M_b (`image` on raster.box), each uniform in its voxel cube, then located in
 /// the mesh by a walk from the tetrahedron of the voxel centre. A jittered point that falls
 /// outside the body (a boundary voxel is partly outside) is redrawn up to 8 times, then placed at
 /// the voxel centre, which is inside by the definition of M_b; so the count is exactly Σ⌈Ĩ/Q⌉ and

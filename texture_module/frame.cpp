@@ -43,11 +43,14 @@ std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector
                                        FrameStats& stats) {
   std::vector<std::uint16_t> labels(static_cast<std::size_t>(grid.size()), 0);
   stats.body_voxels = 0;
-  for (std::size_t i = 0; i < labels.size(); ++i)
-    if (body.tet[i] >= 0) {
-      labels[i] = kBodyLabel;
-      ++stats.body_voxels;
-    }
+  const Grid& box = body.box;
+  for (std::int64_t iz = 0; iz < box.n[2]; ++iz)
+    for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
+      for (std::int64_t ix = 0; ix < box.n[0]; ++ix)
+        if (body.tet[static_cast<std::size_t>(box.index(ix, iy, iz))] >= 0) {
+          labels[static_cast<std::size_t>(grid.index(ix + body.offset[0], iy + body.offset[1], iz + body.offset[2]))] = kBodyLabel;
+          ++stats.body_voxels;
+        }
   std::vector<std::size_t> order(branches.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return branches[a].label < branches[b].label; });

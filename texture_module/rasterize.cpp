@@ -19,56 +19,109 @@ std::int64_t last_at_or_below(double c) { return static_cast<std::int64_t>(std::
 
 BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads) {
   BodyRaster out;
-  out.tet.assign(static_cast<std::size_t>(grid.size()), -1);
-  const std::int64_t nslabs = (grid.n[2] + kSlab - 1) / kSlab;
-  // Bounding boxes in voxel index ranges, clipped; tetrahedra bucketed by slab.
-  struct Box {
+  // The box: the mesh's voxel-centre bounding box clipped to the grid.
+  std::int64_t blo[3], bhi[3];
+  for (int a = 0; a < 3; ++a) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (const Vec3& v : mesh.vertices) {
+      lo = std::min(lo, grid.coord(v, a));
+      hi = std::max(hi, grid.coord(v, a));
+    }
+    const std::int64_t n = grid.n[static_cast<std::size_t>(a)];
+    blo[a] = std::clamp<std::int64_t>(first_at_or_above(lo), 0, n);
+    bhi[a] = std::clamp<std::int64_t>(last_at_or_below(hi), -1, n - 1);
+    if (mesh.vertices.empty() || bhi[a] < blo[a]) blo[a] = 0, bhi[a] = -1;
+  }
+  out.box.voxel_um = grid.voxel_um;
+  for (int a = 0; a < 3; ++a) {
+    out.offset[static_cast<std::size_t>(a)] = blo[a];
+    out.box.n[static_cast<std::size_t>(a)] = std::max<std::int64_t>(0, bhi[a] - blo[a] + 1);
+  }
+  if (out.box.size() == 0) out.box.n = {0, 0, 0};
+  out.box.origin_um = grid.centre(blo[0], blo[1], blo[2]);
+  const Grid& g = out.box;
+  out.tet.assign(static_cast<std::size_t>(g.size()), -1);
+  const std::int64_t nslabs = (g.n[2] + kSlab - 1) / kSlab;
+  struct Tet {
     std::int64_t lo[3], hi[3];
+    double c[4], gx[4], gy[4], gz[4];  // λ_i(ix, iy, iz) = c + gx·ix + gy·iy + gz·iz (box indices)
   };
-  std::vector<Box> boxes(mesh.tets.size());
-  std::vector<std::vector<std::int32_t>> bucket(static_cast<std::size_t>(std::max<std::int64_t>(nslabs, 0)));
+  std::vector<Tet> info(mesh.tets.size());
+  std::vector<std::vector<std::int32_t>> bucket(static_cast<std::size_t>(nslabs));
   for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
-    Box b;
+    Tet& b = info[t];
     bool clipped = false, empty = false;
     for (int a = 0; a < 3; ++a) {
       double lo = std::numeric_limits<double>::infinity(), hi = -lo;
       for (std::int32_t v : mesh.tets[t]) {
-        const double c = grid.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
+        const double c = g.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
         lo = std::min(lo, c);
         hi = std::max(hi, c);
       }
       b.lo[a] = first_at_or_above(lo);
       b.hi[a] = last_at_or_below(hi);
-      const std::int64_t n = grid.n[static_cast<std::size_t>(a)];
-      if (b.lo[a] < 0 || b.hi[a] >= n) clipped = true;
+      const std::int64_t n = g.n[static_cast<std::size_t>(a)];
+      const std::int64_t full_lo = b.lo[a] + blo[a], full_hi = b.hi[a] + blo[a];
+      if (full_lo < 0 || full_hi >= grid.n[static_cast<std::size_t>(a)]) clipped = true;
       b.lo[a] = std::max<std::int64_t>(b.lo[a], 0);
       b.hi[a] = std::min<std::int64_t>(b.hi[a], n - 1);
       if (b.lo[a] > b.hi[a]) empty = true;
     }
     if (clipped) ++out.clipped;
-    if (empty) b.lo[2] = 1, b.hi[2] = 0;
-    boxes[t] = b;
-    if (!empty && std::abs(mesh.signed_volume(t)) >= 1e-18)
-      for (std::int64_t s = b.lo[2] / kSlab; s <= b.hi[2] / kSlab; ++s) bucket[static_cast<std::size_t>(s)].push_back(static_cast<std::int32_t>(t));
+    if (empty || std::abs(mesh.signed_volume(t)) < 1e-18) continue;
+    const auto l0 = mesh.barycentric(t, g.centre(0, 0, 0)), lx = mesh.barycentric(t, g.centre(1, 0, 0)),
+               ly = mesh.barycentric(t, g.centre(0, 1, 0)), lz = mesh.barycentric(t, g.centre(0, 0, 1));
+    for (std::size_t i = 0; i < 4; ++i) {
+      b.c[i] = l0[i];
+      b.gx[i] = lx[i] - l0[i];
+      b.gy[i] = ly[i] - l0[i];
+      b.gz[i] = lz[i] - l0[i];
+    }
+    for (std::int64_t s = b.lo[2] / kSlab; s <= b.hi[2] / kSlab; ++s) bucket[static_cast<std::size_t>(s)].push_back(static_cast<std::int32_t>(t));
   }
+  constexpr double kSure = 1e-9;  // affine evaluation error ≪ this for grids below 10^5 voxels a side
   std::vector<std::int64_t> inside(bucket.size(), 0);
   parallel_for(nslabs, threads, [&](std::int64_t s) {
-    const std::int64_t z0 = s * kSlab, z1 = std::min(grid.n[2], z0 + kSlab) - 1;
+    const std::int64_t z0 = s * kSlab, z1 = std::min(g.n[2], z0 + kSlab) - 1;
     std::int64_t count = 0;
     for (std::int32_t t : bucket[static_cast<std::size_t>(s)]) {  // ascending: the lowest index wins
-      const Box& b = boxes[static_cast<std::size_t>(t)];
-      // Affine barycentric map: λ(p) = λ(c0) + gradient · (p − c0), evaluated exactly per centre.
+      const Tet& b = info[static_cast<std::size_t>(t)];
       for (std::int64_t iz = std::max(z0, b.lo[2]); iz <= std::min(z1, b.hi[2]); ++iz)
-        for (std::int64_t iy = b.lo[1]; iy <= b.hi[1]; ++iy)
-          for (std::int64_t ix = b.lo[0]; ix <= b.hi[0]; ++ix) {
-            const std::int64_t idx = grid.index(ix, iy, iz);
-            if (out.tet[static_cast<std::size_t>(idx)] >= 0) continue;
-            const auto l = mesh.barycentric(static_cast<std::size_t>(t), grid.centre(ix, iy, iz));
-            if (l[0] >= -1e-12 && l[1] >= -1e-12 && l[2] >= -1e-12 && l[3] >= -1e-12) {
-              out.tet[static_cast<std::size_t>(idx)] = t;
+        for (std::int64_t iy = b.lo[1]; iy <= b.hi[1]; ++iy) {
+          // x-intervals where all λ ≥ +kSure (sure) and ≥ −kSure (maybe).
+          double sure_lo = static_cast<double>(b.lo[0]), sure_hi = static_cast<double>(b.hi[0]);
+          double maybe_lo = sure_lo, maybe_hi = sure_hi;
+          for (std::size_t i = 0; i < 4; ++i) {
+            const double r = b.c[i] + b.gy[i] * static_cast<double>(iy) + b.gz[i] * static_cast<double>(iz);
+            const double gx = b.gx[i];
+            if (gx > 0.0) {
+              sure_lo = std::max(sure_lo, (kSure - r) / gx);
+              maybe_lo = std::max(maybe_lo, (-kSure - r) / gx);
+            } else if (gx < 0.0) {
+              sure_hi = std::min(sure_hi, (kSure - r) / gx);
+              maybe_hi = std::min(maybe_hi, (-kSure - r) / gx);
+            } else {
+              if (r < -kSure) maybe_hi = -1.0, maybe_lo = 1.0;
+              if (r < kSure) sure_hi = -1.0, sure_lo = 1.0;
+            }
+          }
+          if (maybe_lo > maybe_hi) continue;
+          const std::int64_t m0 = first_at_or_above(maybe_lo), m1 = last_at_or_below(maybe_hi);
+          const std::int64_t s0 = first_at_or_above(sure_lo), s1 = last_at_or_below(sure_hi);
+          for (std::int64_t ix = m0; ix <= m1; ++ix) {
+            auto& cell = out.tet[static_cast<std::size_t>(g.index(ix, iy, iz))];
+            if (cell >= 0) continue;
+            bool in = ix >= s0 && ix <= s1;
+            if (!in) {
+              const auto l = mesh.barycentric(static_cast<std::size_t>(t), g.centre(ix, iy, iz));
+              in = l[0] >= -1e-12 && l[1] >= -1e-12 && l[2] >= -1e-12 && l[3] >= -1e-12;
+            }
+            if (in) {
+              cell = t;
               ++count;
             }
           }
+        }
     }
     inside[static_cast<std::size_t>(s)] = count;
   });

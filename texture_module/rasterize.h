@@ -12,16 +12,30 @@
 namespace filogen::texture {
 
 /// The body mask M_b: a voxel is inside when its centre lies in a tetrahedron (all barycentric
-/// coordinates ≥ −1e-12, so a centre on a shared face is never lost to rounding).
+/// coordinates ≥ −1e-12, so a centre on a shared face is never lost to rounding). Stored over the
+/// bounding box of the mesh clipped to the grid (`box`), which is all a body needs (the full
+/// field of view is ~10× larger, being sized for filopodia and travel).
 struct BodyRaster {
-  /// [size of the grid], −1 outside M_b, otherwise the lowest-index tetrahedron containing the
-  /// voxel centre (so the result does not depend on thread count or tetrahedron order of work).
+  Grid box;                            ///< the sub-grid: same lattice, voxel (0,0,0) = full voxel `offset`
+  std::array<std::int64_t, 3> offset{};  ///< full-grid index (x, y, z) of the box's first voxel
+  /// [box.size()], −1 outside M_b, otherwise the lowest-index tetrahedron containing the voxel
+  /// centre (so the result does not depend on thread count or order of work).
   std::vector<std::int32_t> tet;
   std::int64_t inside = 0;   ///< number of voxels in M_b
   std::int64_t clipped = 0;  ///< tetrahedra reaching outside the grid (their outside part is lost)
+
+  /// The tetrahedron at full-grid voxel index `full` of `grid` (−1 outside M_b).
+  std::int32_t tet_of(std::int64_t full, const Grid& grid) const {
+    const std::int64_t ix = full % grid.n[0] - offset[0], iy = (full / grid.n[0]) % grid.n[1] - offset[1],
+                       iz = full / (grid.n[0] * grid.n[1]) - offset[2];
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= box.n[0] || iy >= box.n[1] || iz >= box.n[2]) return -1;
+    return tet[static_cast<std::size_t>(box.index(ix, iy, iz))];
+  }
 };
-/// Per tetrahedron over the voxel centres of its bounding box, in parallel over z-slabs.
-/// Cost O(Σ bounding-box voxels). Degenerate tetrahedra (|V| < 1e-18 µm³) are skipped.
+/// Per tetrahedron and voxel row of its bounding box: the x-interval where the four barycentric
+/// coordinates (affine in x) are ≥ 0 is solved in closed form; voxels within 1e-9 of a face are
+/// decided by the exact barycentric test. In parallel over z-slabs; cost O(Σ rows + inside voxels).
+/// Degenerate tetrahedra (|V| < 1e-18 µm³) are skipped.
 BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads);
 
 /// A closed, consistently outward-oriented triangle surface (vertices µm, triangles indices).

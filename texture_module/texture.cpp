@@ -119,9 +119,12 @@ BodyParticles read_body_particles(const h5::Reader& r) {
   return b;
 }
 
-void write_frame(const ModuleInvocation& inv, const TextureFrame& f, const std::vector<SolverSummary>& summaries) {
+}  // namespace
+
+void write_texture(const std::filesystem::path& out, const h5::Provenance& provenance, const TextureFrame& f,
+                   double quantization, const std::vector<SolverSummary>& summaries) {
   const Grid& g = f.grid;
-  h5::Writer w(inv.out, FileKind::texture, inv.provenance());
+  h5::Writer w(out, FileKind::texture, provenance);
   const std::vector<std::size_t> shape = {static_cast<std::size_t>(g.n[2]), static_cast<std::size_t>(g.n[1]),
                                           static_cast<std::size_t>(g.n[0])};
   const std::vector<double> vs = {g.voxel_um, g.voxel_um, g.voxel_um};
@@ -129,7 +132,7 @@ void write_frame(const ModuleInvocation& inv, const TextureFrame& f, const std::
   w.write("/phantom", f.phantom, shape);
   w.write_attribute("/phantom", "voxel_size_um", vs);
   w.write_attribute("/phantom", "origin_um", origin);
-  w.write_attribute("/phantom", "quantization", {inv.params.texture.quantization});
+  w.write_attribute("/phantom", "quantization", {quantization});
   w.write("/labels", f.labels, shape);
   w.write_attribute("/labels", "voxel_size_um", vs);
   w.write_attribute("/labels", "origin_um", origin);
@@ -156,6 +159,8 @@ void write_frame(const ModuleInvocation& inv, const TextureFrame& f, const std::
   w.write_solver(fov);
   w.commit();
 }
+
+namespace {
 
 void log_frame(const ModuleInvocation& inv, const TextureFrame& f) {
   if (f.stats.clipped_particles > 0)
@@ -189,7 +194,7 @@ void run(const ModuleInvocation& inv) {
     s.message = fmt::format("{} particles = Σ⌈Ĩ/Q⌉ over {} voxels of M_b (Q = {}), {} placed at their voxel centre after "
                             "8 jitters outside the body",
                             f.seeding.particles, f.stats.body_voxels, p.texture.quantization, f.seeding.at_centre);
-    write_frame(inv, f, {s});
+    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s});
     log_frame(inv, f);
   } else {
     const std::string prev_what = describe(inv, "prev-deformation"), tex_what = describe(inv, "texture");
@@ -223,7 +228,7 @@ void run(const ModuleInvocation& inv) {
       log::warn("step {}: {} tetrahedra of the body mesh are inverted; their {} particles keep their barycentric "
                 "coordinates",
                 inv.step, f.advection.inverted_tetrahedra, f.advection.particles_in_inverted);
-    write_frame(inv, f, {s});
+    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s});
     log_frame(inv, f);
   }
   log::info("step {}: texture written to {} in {:.2f} s", inv.step, inv.out.string(), seconds_since(t0));

@@ -56,6 +56,11 @@ TextureFrame initialize_texture(const TetMesh& mesh, const std::vector<Branch>& 
 TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const std::vector<Branch>& branches,
                              const Params& params, int threads);
 
+/// Writes `f` as texture.h5 (schemas/texture.toml) atomically, with `summaries` and the
+/// /solver/field_of_view summary (grid, voxel counts, clipped particles, overlap voxels).
+void write_texture(const std::filesystem::path& out, const h5::Provenance& provenance, const TextureFrame& f,
+                   double quantization, const std::vector<SolverSummary>& summaries);
+
 /// Produces the step's texture output from a validated invocation (common/module_contract.h).
 void run(const ModuleInvocation& invocation);
 

@@ -136,7 +136,7 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
   // Cortex brighter than the inside (Eq. 12 with boundary_intensity > inner_intensity).
   std::vector<std::uint8_t> mask(raster.tet.size());
   for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
-  const auto edm = distance_map(mask, f.grid, 1);
+  const auto edm = distance_map(mask, raster.box, 1);
   double outer = 0, inner = 0, n_outer = 0, n_inner = 0;
   for (std::size_t i = 0; i < mask.size(); ++i) {
     if (!mask[i]) continue;
@@ -256,8 +256,8 @@ TEST(Coherence, BodyTextureStaysCorrelatedUnderASmallDeformation) {
   const auto phantom0 = f0.phantom;
   const Grid grid0 = f0.grid;
   const BodyRaster raster = rasterize_tetrahedra(ellipsoid(), grid0, 2);
-  std::vector<std::uint8_t> mask(raster.tet.size());
-  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
+  std::vector<std::uint8_t> mask(static_cast<std::size_t>(grid0.size()));
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet_of(static_cast<std::int64_t>(i), grid0) >= 0;
   const auto edm = distance_map(mask, grid0, 2);
   std::vector<std::uint8_t> interior(mask.size());
   for (std::size_t i = 0; i < mask.size(); ++i) interior[i] = edm[i] > 0.45;

@@ -192,7 +192,7 @@ TEST(Labels, DisjointAndConsistentWithTheGeometry) {
   EXPECT_EQ(count[50], raster.inside);
   std::int64_t overlap = 0;
   for (std::size_t i = 0; i < f.labels.size(); ++i) {
-    const bool in_body = raster.tet[i] >= 0;
+    const bool in_body = raster.tet_of(static_cast<std::int64_t>(i), f.grid) >= 0;
     const bool in_mother = std::binary_search(vox[0].begin(), vox[0].end(), static_cast<std::int64_t>(i));
     const bool in_side = std::binary_search(vox[1].begin(), vox[1].end(), static_cast<std::int64_t>(i));
     const std::uint16_t expected = in_body ? 50 : in_mother ? 300 : in_side ? 301 : 0;

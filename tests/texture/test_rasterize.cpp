@@ -57,7 +57,7 @@ TEST(RasterizeTetrahedra, EachInsideVoxelCentreIsInItsTetrahedronAndResultIsThre
   for (std::int64_t iz = 0; iz < g.n[2]; ++iz)
     for (std::int64_t iy = 0; iy < g.n[1]; ++iy)
       for (std::int64_t ix = 0; ix < g.n[0]; ++ix) {
-        const std::int32_t t = one.tet[static_cast<std::size_t>(g.index(ix, iy, iz))];
+        const std::int32_t t = one.tet_of(g.index(ix, iy, iz), g);
         std::array<double, 4> l;
         const std::int32_t brute = locate_brute_force(mesh, g.centre(ix, iy, iz), l);
         EXPECT_EQ(t, brute) << ix << " " << iy << " " << iz;  // lowest index containing the centre

@@ -1,0 +1,154 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// filogen-bench-texture: wall time per step of the texture module (issue #5) against the paper's
+// Table II (TM: 4 s per frame for the overexpressing cell, 28 s for the phospho-defective one).
+//
+// For each preset (examples/overexpressing.toml, examples/phospho_defective.toml) it builds a
+// realistic synthetic scene without CGAL: a tetrahedral star body of the preset's [cell] size
+// (semi-axes R·√e, R/√e, R·f, low-order radial roughness) and the preset's filopodia at the length
+// they reach late in a run (overexpressing: 12 unbranched filopodia of r = 0.25 µm, 1.5 µm long;
+// phospho-defective: 5 filopodia of r = 1.0 → 0.3 µm, 8 µm long, each with 2 side branches of
+// 3 µm), at the preset's phantom voxel (0.126 µm). It times step 0 (rasterization, EDT, Perlin,
+// seeding), then `--steps` steps, each with a new smooth deformation and a 0.2 µm translation of
+// the body and 0.1 µm of filopodium growth, and prints per step the computation (advection,
+// rasterization of M_b and of every M_φ, filopodium particles, labels and phantom), the write
+// of texture.h5 (deflate-compressed images) and the read of the particles back, and the bytes per
+// particle in memory and in the file.
+// Usage: filogen-bench-texture [--threads T] [--steps S]
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <thread>
+
+#include "common/h5.h"
+#include "common/params.h"
+#include "texture_module/synthetic.h"
+#include "texture_module/texture.h"
+
+using namespace filogen;
+using namespace filogen::texture;
+
+namespace {
+
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+struct Scene {
+  TetMesh body;
+  std::vector<Branch> branches;
+};
+
+Scene make_scene(const Params& p, bool phospho, double growth_um, Vec3 shift, double wobble) {
+  const double R = p.cell.radius_um, e = p.cell.elongation, f = p.cell.flattening;
+  const double a = R * std::sqrt(e), b = R / std::sqrt(e), c = R * f;
+  const double rough = p.cell.roughness;
+  Scene s;
+  s.body = ellipsoid_mesh(a, b, c, 14, shift, [&](Vec3 d) {
+    return 1.0 + rough * (0.6 * std::sin(3.0 * std::atan2(d.y, d.x)) * (1.0 - d.z * d.z) + 0.4 * d.x * d.y);
+  });
+  for (Vec3& v : s.body.vertices) {  // a smooth non-affine deformation of the step
+    const Vec3 q = v - shift;
+    v = v + wobble * Vec3{std::sin(0.3 * q.y), std::cos(0.25 * q.x), 0.3 * std::sin(0.2 * (q.x + q.y))};
+  }
+  const int n = phospho ? 5 : 12;
+  for (int k = 1; k <= n; ++k) {
+    const double phi = 2.0 * M_PI * (k - 0.5) / n;
+    const Vec3 d{std::cos(phi), std::sin(phi), 0.0};
+    const Vec3 base = shift + Vec3{0.98 * a * d.x, 0.98 * b * d.y, 0.0};
+    if (phospho) {
+      const double L = 8.0 + growth_um;
+      s.branches.push_back(straight_branch(k, 0, base, d, L, 1.0, 0.3));
+      for (int j = 1; j <= 2; ++j) {
+        const double at = 2.5 * j;  // fork position along the mother
+        const Vec3 side = normalized(d + (j == 1 ? 0.8 : -0.8) * Vec3{-d.y, d.x, 0.0});
+        const double r = 1.0 - 0.7 * at / L;
+        s.branches.push_back(straight_branch(k, j, base + at * d, side, 3.0 + growth_um, 0.6 * r, 0.2));
+      }
+    } else {
+      s.branches.push_back(straight_branch(k, 0, base, d, 1.5 + growth_um, 0.25, 0.1));
+    }
+  }
+  return s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  int steps = 5;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--steps")) steps = std::atoi(argv[i + 1]);
+  }
+  const std::filesystem::path tmp = std::filesystem::temp_directory_path() / "filogen-bench-texture";
+  std::filesystem::create_directories(tmp);
+  fmt::print("filogen-bench-texture: {} threads, {} steps per preset\n", threads, steps);
+  struct Preset {
+    const char* name;
+    const char* file;
+    bool phospho;
+    double paper_s;
+  };
+  for (const Preset& preset : {Preset{"overexpressing", "overexpressing.toml", false, 4.0},
+                               Preset{"phospho-defective", "phospho_defective.toml", true, 28.0}}) {
+    Params p = load_params(std::filesystem::path(FILOGEN_SOURCE_DIR) / "examples" / preset.file);
+    resolve_run_draws(p);
+    Scene scene = make_scene(p, preset.phospho, 0.0, {}, 0.0);
+    double t0 = now_s();
+    TextureFrame frame = initialize_texture(scene.body, scene.branches, p, threads);
+    const double init_s = now_s() - t0;
+    h5::Provenance prov;
+    prov.module = "filogen-bench-texture";
+    t0 = now_s();
+    write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
+    const double init_write_s = now_s() - t0;
+    fmt::print("\n{}: body {} tetrahedra, {:.0f} µm³; {} branches; grid {} × {} × {} = {:.1f} M voxels of {} µm\n",
+               preset.name, scene.body.tets.size(), scene.body.volume(), scene.branches.size(), frame.grid.n[0],
+               frame.grid.n[1], frame.grid.n[2], frame.grid.size() / 1e6, frame.grid.voxel_um);
+    fmt::print("  step 0: {} body particles ({} body voxels), {} filopodium particles; compute {:.3f} s (rasterize "
+               "{:.3f}, EDT + Perlin {:.3f}, seeding {:.3f}, filopodia {:.3f}, images {:.3f}), write {:.3f} s\n",
+               frame.body.size(), frame.stats.body_voxels, frame.filopodium_labels.size(), init_s,
+               frame.times.rasterize_body, frame.times.body_texture, frame.times.body_particles, frame.times.filopodia,
+               frame.times.compose, init_write_s);
+    double sum_compute = 0, sum_write = 0, sum_read = 0;
+    for (int s = 1; s <= steps; ++s) {
+      scene = make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s);
+      t0 = now_s();
+      frame = advance_texture(std::move(frame), scene.body, scene.branches, p, threads);
+      const double compute = now_s() - t0;
+      t0 = now_s();
+      write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
+      const double write = now_s() - t0;
+      t0 = now_s();
+      {
+        const h5::Reader r(tmp / "texture.h5", FileKind::texture);
+        const auto pos = r.read<float>("/particles/body/position");
+        const auto tet = r.read<std::int32_t>("/particles/body/tetrahedron");
+        const auto bary = r.read<float>("/particles/body/barycentric");
+        if (pos.dim(0) != frame.body.size() || tet.size() != frame.body.size() || bary.size() != 4 * frame.body.size())
+          return 1;
+      }
+      const double read = now_s() - t0;
+      sum_compute += compute, sum_write += write, sum_read += read;
+      fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
+                 "write {:.3f} s, read back {:.3f} s; {} filopodium particles, {} clipped\n",
+                 s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
+                 frame.times.compose, write, read, frame.filopodium_labels.size(), frame.stats.clipped_particles);
+    }
+    const double per_step = (sum_compute + sum_write + sum_read) / steps;
+    const auto file_bytes = std::filesystem::file_size(tmp / "texture.h5");
+    const double nb = static_cast<double>(frame.body.size()), nf = static_cast<double>(frame.filopodium_labels.size());
+    fmt::print("  per step: compute {:.3f} s + write {:.3f} s + read {:.3f} s = {:.3f} s; paper Table II {} s -> "
+               "{:.0f}× faster (compute alone {:.0f}×)\n",
+               sum_compute / steps, sum_write / steps, sum_read / steps, per_step, preset.paper_s,
+               preset.paper_s / per_step, preset.paper_s * steps / sum_compute);
+    fmt::print("  bytes per particle: body {} B in memory and in the file (position 12 + tetrahedron 4 + barycentric "
+               "16), filopodium {} B (position 12 + label 2); texture.h5 {:.1f} MB = {:.1f} B per particle with the "
+               "compressed images\n",
+               3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), 3 * sizeof(float) + sizeof(std::uint16_t),
+               file_bytes / 1e6, static_cast<double>(file_bytes) / (nb + nf));
+  }
+  std::filesystem::remove_all(tmp);
+  return 0;
+}
