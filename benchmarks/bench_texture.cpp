@@ -13,7 +13,7 @@
 // rasterization of M_b and of every M_φ, filopodium particles, labels and phantom), the write
 // of texture.h5 (deflate-compressed images) and the read of the particles back, and the bytes per
 // particle in memory and in the file.
-// Usage: filogen-bench-texture [--threads T] [--steps S]
+// Usage: filogen-bench-texture [--threads T] [--steps S] [--preset overexpressing|phospho-defective]
 #include <fmt/format.h>
 
 #include <chrono>
@@ -77,9 +77,11 @@ Scene make_scene(const Params& p, bool phospho, double growth_um, Vec3 shift, do
 int main(int argc, char** argv) {
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int steps = 5;
+  std::string only;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--steps")) steps = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--preset")) only = argv[i + 1];
   }
   const std::filesystem::path tmp = std::filesystem::temp_directory_path() / "filogen-bench-texture";
   std::filesystem::create_directories(tmp);
@@ -92,6 +94,7 @@ int main(int argc, char** argv) {
   };
   for (const Preset& preset : {Preset{"overexpressing", "overexpressing.toml", false, 4.0},
                                Preset{"phospho-defective", "phospho_defective.toml", true, 28.0}}) {
+    if (!only.empty() && only != preset.name) continue;
     Params p = load_params(std::filesystem::path(FILOGEN_SOURCE_DIR) / "examples" / preset.file);
     resolve_run_draws(p);
     Scene scene = make_scene(p, preset.phospho, 0.0, {}, 0.0);

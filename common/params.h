@@ -254,7 +254,7 @@ struct TextureParams {
   double transition_width_um = 0.05;  ///< s: width of the blending strip (Eq. 12)
   double quantization = 64.0;         ///< Q: intensity per particle
   double m_axial_per_um = 5.0;        ///< M_axial (see the presets for the mapping)
-  double m_radial_per_um2 = 4.0;      ///< M_radial: particles per disc = M_radial·r²
+  double m_radial_per_um2 = 252.0;    ///< M_radial: particles per disc = M_radial·r² (Table I 4 / 0.126², docs/presets.md)
   double margin_um = 2.0;             ///< empty margin around the cell in the field of view
   double reach_xy_um = 8.0;           ///< room kept in x and y beyond the body for filopodia (ours)
   double reach_z_um = 1.0;            ///< room kept in z beyond the body for filopodia (ours)
@@ -281,7 +281,8 @@ struct TextureParams {
       Range::positive());
     v(quantization, "quantization", "Q: fluorescence intensity carried by one particle", Range::positive());
     v(m_axial_per_um, "m_axial_per_um", "M_axial: filopodium sampling discs per µm of axis", Range::positive());
-    v(m_radial_per_um2, "m_radial_per_um2", "M_radial: particles per disc = M_radial · r² [1/µm²]",
+    v(m_radial_per_um2, "m_radial_per_um2",
+      "M_radial: particles per disc = M_radial · r² [1/µm²] (Table I value / 0.126², docs/presets.md)",
       Range::positive());
     v(margin_um, "margin_um", "empty margin kept around the cell in the field of view [µm]",
       Range::non_negative());

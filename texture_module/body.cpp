@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/buffers.h"
 #include "texture_module/body.h"
 
 #include <fmt/format.h>
@@ -24,7 +25,7 @@ std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid
   const PerlinNoise inner({inner_coarseness_um, p.inner_smoothness, p.inner_flicker, p.inner_fineness}, inner_rng);
   const PerlinNoise boundary({p.boundary_coarseness, p.boundary_smoothness, p.boundary_flicker, p.boundary_fineness},
                              boundary_rng);
-  std::vector<float> image(mask.size(), 0.0f);
+  std::vector<float> image = zeroed_vector<float>(mask.size());
   const double w = p.boundary_width_um, s = p.transition_width_um, half = 0.5 * box.voxel_um;
   parallel_for(box.n[2], threads, [&](std::int64_t iz) {
     for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
@@ -90,9 +91,9 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
   BodyParticles all;
   std::size_t n = 0;
   for (const auto& s : slices) n += s.size();
-  all.position.reserve(3 * n);
-  all.tet.reserve(n);
-  all.barycentric.reserve(4 * n);
+  reserve_huge(all.position, 3 * n);
+  reserve_huge(all.tet, n);
+  reserve_huge(all.barycentric, 4 * n);
   for (auto& s : slices) {
     all.position.insert(all.position.end(), s.position.begin(), s.position.end());
     all.tet.insert(all.tet.end(), s.tet.begin(), s.tet.end());

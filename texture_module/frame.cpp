@@ -1,8 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/buffers.h"
 #include "texture_module/frame.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+
+#include "common/parallel.h"
 
 namespace filogen::texture {
 
@@ -40,17 +44,17 @@ Grid follow_field_of_view(const Grid& previous, Vec3 centroid) {
 
 std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
                                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
-                                       FrameStats& stats) {
-  std::vector<std::uint16_t> labels(static_cast<std::size_t>(grid.size()), 0);
+                                       FrameStats& stats, int threads) {
+  std::vector<std::uint16_t> labels = zeroed_vector<std::uint16_t>(static_cast<std::size_t>(grid.size()));
   stats.body_voxels = 0;
   const Grid& box = body.box;
-  for (std::int64_t iz = 0; iz < box.n[2]; ++iz)
+  parallel_for(box.n[2], threads, [&](std::int64_t iz) {
     for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
       for (std::int64_t ix = 0; ix < box.n[0]; ++ix)
-        if (body.tet[static_cast<std::size_t>(box.index(ix, iy, iz))] >= 0) {
+        if (body.tet[static_cast<std::size_t>(box.index(ix, iy, iz))] >= 0)
           labels[static_cast<std::size_t>(grid.index(ix + body.offset[0], iy + body.offset[1], iz + body.offset[2]))] = kBodyLabel;
-          ++stats.body_voxels;
-        }
+  });
+  stats.body_voxels = body.inside;
   std::vector<std::size_t> order(branches.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return branches[a].label < branches[b].label; });
@@ -70,18 +74,31 @@ std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector
 
 std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
                                           const std::vector<float>& filopodium_positions, const Grid& grid,
-                                          const std::vector<std::uint16_t>& labels, FrameStats& stats) {
-  std::vector<std::uint32_t> counts(static_cast<std::size_t>(grid.size()), 0);
+                                          const std::vector<std::uint16_t>& labels, FrameStats& stats, int threads) {
+  std::vector<std::uint32_t> counts = zeroed_vector<std::uint32_t>(static_cast<std::size_t>(grid.size()));
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
+  // Blocks of particles in parallel; integer increments commute, so the counts do not depend on
+  // the thread count or schedule.
+  constexpr std::int64_t kBlock = 1 << 16;
   auto bin = [&](const std::vector<float>& pos, bool body) {
-    for (std::size_t i = 0; i + 2 < pos.size(); i += 3) {
-      const std::int64_t v = grid.voxel_of({pos[i], pos[i + 1], pos[i + 2]});
-      if (v < 0) {
-        ++stats.clipped_particles;
-        continue;
+    const auto n = static_cast<std::int64_t>(pos.size() / 3);
+    const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+    std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), stray(static_cast<std::size_t>(blocks), 0);
+    parallel_for(blocks, threads, [&](std::int64_t b) {
+      for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+        const auto u = static_cast<std::size_t>(3 * i);
+        const std::int64_t v = grid.voxel_of({pos[u], pos[u + 1], pos[u + 2]});
+        if (v < 0) {
+          ++clipped[static_cast<std::size_t>(b)];
+          continue;
+        }
+        std::atomic_ref<std::uint32_t>(counts[static_cast<std::size_t>(v)]).fetch_add(1, std::memory_order_relaxed);
+        if (body && labels[static_cast<std::size_t>(v)] != kBodyLabel) ++stray[static_cast<std::size_t>(b)];
       }
-      ++counts[static_cast<std::size_t>(v)];
-      if (body && labels[static_cast<std::size_t>(v)] != kBodyLabel) ++stats.body_particles_outside_mask;
+    });
+    for (std::size_t b = 0; b < clipped.size(); ++b) {
+      stats.clipped_particles += clipped[b];
+      stats.body_particles_outside_mask += stray[b];
     }
   };
   bin(body_positions, true);

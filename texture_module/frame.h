@@ -50,13 +50,14 @@ struct FrameStats {
 /// the one with the smaller k). `branch_voxels[b]` are the sorted voxels of branches[b]'s M_φ.
 std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
                                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
-                                       FrameStats& stats);
+                                       FrameStats& stats, int threads);
 
 /// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
-/// particles binned by the voxel containing them. Also counts particles outside the grid and
+/// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
+/// result does not depend on `threads`). Also counts particles outside the grid and
 /// body particles whose voxel is not in M_b (labels non-null).
 std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
                                           const std::vector<float>& filopodium_positions, const Grid& grid,
-                                          const std::vector<std::uint16_t>& labels, FrameStats& stats);
+                                          const std::vector<std::uint16_t>& labels, FrameStats& stats, int threads);
 
 }  // namespace filogen::texture

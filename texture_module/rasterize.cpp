@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
+#include "texture_module/buffers.h"
 #include "texture_module/rasterize.h"
 
 #include <algorithm>
@@ -40,7 +41,7 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
   if (out.box.size() == 0) out.box.n = {0, 0, 0};
   out.box.origin_um = grid.centre(blo[0], blo[1], blo[2]);
   const Grid& g = out.box;
-  out.tet.assign(static_cast<std::size_t>(g.size()), -1);
+  out.tet = zeroed_vector<std::int32_t>(static_cast<std::size_t>(g.size()), -1);
   const std::int64_t nslabs = (g.n[2] + kSlab - 1) / kSlab;
   struct Tet {
     std::int64_t lo[3], hi[3];
@@ -252,7 +253,7 @@ void dt_1d(float* f, std::int64_t n, std::int64_t stride, std::vector<double>& g
 std::vector<float> distance_map(const std::vector<std::uint8_t>& mask, const Grid& grid, int threads) {
   const std::int64_t nx = grid.n[0] + 2, ny = grid.n[1] + 2, nz = grid.n[2] + 2;  // a background border
   constexpr float inf = std::numeric_limits<float>::infinity();
-  std::vector<float> f(static_cast<std::size_t>(nx * ny * nz), 0.0f);
+  std::vector<float> f = zeroed_vector<float>(static_cast<std::size_t>(nx * ny * nz));
   for (std::int64_t iz = 0; iz < grid.n[2]; ++iz)
     for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
       for (std::int64_t ix = 0; ix < grid.n[0]; ++ix)
@@ -268,7 +269,7 @@ std::vector<float> distance_map(const std::vector<std::uint8_t>& mask, const Gri
   pass(ny * nz, nx, 1, [&](std::int64_t l) { return l * nx; });
   pass(nx * nz, ny, nx, [&](std::int64_t l) { return (l / nx) * nx * ny + (l % nx); });
   pass(nx * ny, nz, nx * ny, [&](std::int64_t l) { return l; });
-  std::vector<float> out(static_cast<std::size_t>(grid.size()), 0.0f);
+  std::vector<float> out = zeroed_vector<float>(static_cast<std::size_t>(grid.size()));
   for (std::int64_t iz = 0; iz < grid.n[2]; ++iz)
     for (std::int64_t iy = 0; iy < grid.n[1]; ++iy)
       for (std::int64_t ix = 0; ix < grid.n[0]; ++ix)

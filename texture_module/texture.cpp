@@ -39,8 +39,8 @@ void finish_frame(TextureFrame& f, const BodyRaster& raster, const std::vector<B
   }
   f.times.filopodia = seconds_since(t0);
   t0 = clock::now();
-  f.labels = label_image(raster, branches, voxels, f.grid, f.stats);
-  f.phantom = phantom_counts(f.body.position, f.filopodium_positions, f.grid, f.labels, f.stats);
+  f.labels = label_image(raster, branches, voxels, f.grid, f.stats, threads);
+  f.phantom = phantom_counts(f.body.position, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
   f.times.compose = seconds_since(t0);
 }
 

@@ -112,17 +112,19 @@ TEST(ReadBranches, LabelsOutsideTheCodingAndForksAreClearErrors) {
 
 // The number of particles per µm of a branch of constant radius is M_axial · M_radial · r²
 // whatever its length: within one particle over the whole branch (running-sum rounding) plus
-// the half disc at the tip.
+// up to half a disc at the tip (the last disc centre is at most ½ spacing before the tip). Also
+// checked with the sparse µm reading of Table I (0.75 particles per disc), where the rounding matters.
 TEST(BranchParticles, DensityStaysConstantWhileTheLengthChanges) {
-  const double m_axial = 10.0, m_radial = 12.0, r = 0.25;  // overexpressing preset: 0.75 per disc
-  const double density = m_axial * m_radial * r * r;
+  const double m_axial = 10.0, m_radial = 755.9, r = 0.25;  // overexpressing preset: 47 per disc
+  for (double mr : {m_radial, 12.0})
   for (double length : {0.5, 1.0, 2.0, 3.7, 8.0}) {
+    const double density = m_axial * mr * r * r;
     const Branch b = straight_branch(1, 0, {0, 0, 0}, {0.3, 1.0, 0.1}, length, r, r);
     std::vector<float> pos;
     std::vector<std::uint16_t> lab;
-    branch_particles(b, m_axial, m_radial, 5, pos, lab);
+    branch_particles(b, m_axial, mr, 5, pos, lab);
     const double n = static_cast<double>(lab.size());
-    EXPECT_NEAR(n, density * length, 1.0 + 0.5 * m_radial * r * r) << length;
+    EXPECT_NEAR(n, density * length, 1.0 + 0.5 * mr * r * r) << length;
     for (auto l : lab) EXPECT_EQ(l, 100);
     // Every particle is inside the cylinder of radius r between base and tip.
     const Vec3 d = normalized({0.3, 1.0, 0.1});
@@ -137,7 +139,7 @@ TEST(BranchParticles, DensityStaysConstantWhileTheLengthChanges) {
 }
 
 TEST(BranchParticles, ATaperedBranchCarriesTheIntegralOfTheDensity) {
-  const double m_axial = 5.0, m_radial = 4.0, L = 6.0, r0 = 1.0, r1 = 0.3;  // phospho-defective
+  const double m_axial = 5.0, m_radial = 252.0, L = 6.0, r0 = 1.0, r1 = 0.3;  // phospho-defective
   const Branch b = straight_branch(2, 1, {1, 2, 3}, {0, 0, 1}, L, r0, r1);
   std::vector<float> pos;
   std::vector<std::uint16_t> lab;
