@@ -24,6 +24,7 @@
 
 #include "common/h5.h"
 #include "common/params.h"
+#include "common/schema.h"
 #include "texture_module/synthetic.h"
 #include "texture_module/texture.h"
 
@@ -114,7 +115,7 @@ int main(int argc, char** argv) {
                frame.body.size(), frame.stats.body_voxels, frame.filopodium_labels.size(), init_s,
                frame.times.rasterize_body, frame.times.body_texture, frame.times.body_particles, frame.times.filopodia,
                frame.times.compose, init_write_s);
-    double sum_compute = 0, sum_write = 0, sum_read = 0;
+    double sum_compute = 0, sum_write = 0, sum_read = 0, sum_validate = 0;
     for (int s = 1; s <= steps; ++s) {
       scene = make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s);
       t0 = now_s();
@@ -123,6 +124,9 @@ int main(int argc, char** argv) {
       t0 = now_s();
       write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
       const double write = now_s() - t0;
+      t0 = now_s();
+      validate_file(tmp / "texture.h5", FileKind::texture);  // what commit() and Reader do once each
+      const double validate = now_s() - t0;
       t0 = now_s();
       {
         const h5::Reader r(tmp / "texture.h5", FileKind::texture);
@@ -133,19 +137,21 @@ int main(int argc, char** argv) {
           return 1;
       }
       const double read = now_s() - t0;
-      sum_compute += compute, sum_write += write, sum_read += read;
+      sum_compute += compute, sum_write += write, sum_read += read, sum_validate += validate;
       fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
-                 "write {:.3f} s, read back {:.3f} s; {} filopodium particles, {} clipped\n",
+                 "write {:.3f} s, read back {:.3f} s (one schema validation of the file: {:.3f} s); {} filopodium "
+                 "particles, {} clipped\n",
                  s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
-                 frame.times.compose, write, read, frame.filopodium_labels.size(), frame.stats.clipped_particles);
+                 frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles);
     }
     const double per_step = (sum_compute + sum_write + sum_read) / steps;
     const auto file_bytes = std::filesystem::file_size(tmp / "texture.h5");
     const double nb = static_cast<double>(frame.body.size()), nf = static_cast<double>(frame.filopodium_labels.size());
     fmt::print("  per step: compute {:.3f} s + write {:.3f} s + read {:.3f} s = {:.3f} s; paper Table II {} s -> "
-               "{:.0f}× faster (compute alone {:.0f}×)\n",
+               "{:.0f}× faster (compute alone {:.0f}×); the write and the read each include one full schema "
+               "validation of the file ({:.3f} s, common/h5)\n",
                sum_compute / steps, sum_write / steps, sum_read / steps, per_step, preset.paper_s,
-               preset.paper_s / per_step, preset.paper_s * steps / sum_compute);
+               preset.paper_s / per_step, preset.paper_s * steps / sum_compute, sum_validate / steps);
     fmt::print("  bytes per particle: body {} B in memory and in the file (position 12 + tetrahedron 4 + barycentric "
                "16), filopodium {} B (position 12 + label 2); texture.h5 {:.1f} MB = {:.1f} B per particle with the "
                "compressed images\n",

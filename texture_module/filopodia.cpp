@@ -62,9 +62,11 @@ std::vector<Branch> read_branches(const h5::Reader& r, const std::string& what) 
     b.filopodium = k;
     b.branch = j;
     b.label = static_cast<std::uint16_t>(100 * k + j);
+    // The branch starts at its parent node (the base, or the mother's node at the fork) with its
+    // own first radius: a side branch is not as thick as its mother where it leaves it.
     const auto start = static_cast<std::size_t>(parent.data[static_cast<std::size_t>(first)]);
     b.points.push_back(point(start));
-    b.radii.push_back(rad.data[start]);
+    b.radii.push_back(rad.data[static_cast<std::size_t>(first)]);
     std::size_t guard = 0;
     for (std::int32_t i = first; i >= 0; i = next[static_cast<std::size_t>(i)]) {
       if (++guard > n) throw InputError(fmt::format("{}: the nodes of branch {} of filopodium {} form a cycle", what, j, k));

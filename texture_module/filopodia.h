@@ -14,7 +14,8 @@
 namespace filogen::texture {
 
 /// One filopodial branch as a polyline from where it starts (the filopodium base for a primary
-/// branch, the mother's node for a side branch) to its tip, with the radius at every point.
+/// branch, the mother's node for a side branch) to its tip, with the radius at every point (at
+/// the start point: the radius of the branch's own first node).
 struct Branch {
   std::int32_t filopodium = 0;  ///< k
   std::int32_t branch = 0;      ///< j (0: primary)

@@ -205,6 +205,11 @@ TEST(Labels, DisjointAndConsistentWithTheGeometry) {
   EXPECT_EQ(f.stats.overlap_voxels, overlap);
   EXPECT_GT(count[300], 0);
   EXPECT_GT(count[301], 0);
+  // Thread count does not change the images or the particles.
+  const TextureFrame one = initialize_texture(body, branches, p, 1);
+  EXPECT_EQ(one.labels, f.labels);
+  EXPECT_EQ(one.phantom, f.phantom);
+  EXPECT_EQ(one.filopodium_positions, f.filopodium_positions);
   // The phantom holds the filopodium particles too, each in a voxel labelled by a branch or body.
   std::int64_t in_phantom = 0;
   for (auto c : f.phantom) in_phantom += c;
