@@ -41,6 +41,8 @@ TEST(RasterizeTetrahedra, EllipsoidVolumeWithinOnePercentAtFineVoxel) {
   const BodyRaster r = rasterize_tetrahedra(mesh, g, 2);
   const double raster_volume = static_cast<double>(r.inside) * std::pow(g.voxel_um, 3);
   EXPECT_NEAR(raster_volume / mesh.volume(), 1.0, kTolerance);
+  std::printf("rasterized / mesh volume = %.5f at h = %.2f µm; mesh / analytic = %.4f\n", raster_volume / mesh.volume(),
+              g.voxel_um, mesh.volume() / (4.0 / 3.0 * M_PI * 3.0 * 2.0 * 1.5));
   EXPECT_EQ(r.clipped, 0);
   // The polyhedral mesh itself is close to the analytic ellipsoid (inscribed, from below).
   const double analytic = 4.0 / 3.0 * M_PI * 3.0 * 2.0 * 1.5;
@@ -156,6 +158,7 @@ TEST(RasterizeSurface, StraightBranchVolumeMatchesTheDecagonalPrism) {
   const double volume = static_cast<double>(voxels.size()) * std::pow(g.voxel_um, 3);
   const double prism = 0.5 * 10.0 * r * r * std::sin(2.0 * M_PI / 10.0) * L;
   EXPECT_NEAR(volume / prism, 1.0, kTolerance);
+  std::printf("rasterized / decagonal prism volume = %.4f at h = %.2f µm\n", volume / prism, g.voxel_um);
   // Every voxel is within r of the axis and between the caps.
   const Vec3 d = normalized({1.0, 0.6, 0.3});
   for (std::int64_t v : voxels) {
