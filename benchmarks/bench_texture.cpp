@@ -14,6 +14,7 @@
 // of texture.h5 (deflate-compressed images) and the read of the particles back, and the bytes per
 // particle in memory and in the file.
 // Usage: filogen-bench-texture [--threads T] [--steps S] [--preset overexpressing|phospho-defective]
+//                             [--keep FILE (copy of the last texture.h5)]
 #include <fmt/format.h>
 
 #include <chrono>
@@ -78,11 +79,12 @@ Scene make_scene(const Params& p, bool phospho, double growth_um, Vec3 shift, do
 int main(int argc, char** argv) {
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int steps = 5;
-  std::string only;
+  std::string only, keep;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--steps")) steps = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--preset")) only = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--keep")) keep = argv[i + 1];
   }
   const std::filesystem::path tmp = std::filesystem::temp_directory_path() / "filogen-bench-texture";
   std::filesystem::create_directories(tmp);
@@ -158,6 +160,7 @@ int main(int argc, char** argv) {
                3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), 3 * sizeof(float) + sizeof(std::uint16_t),
                file_bytes / 1e6, static_cast<double>(file_bytes) / (nb + nf));
   }
+  if (!keep.empty()) std::filesystem::copy_file(tmp / "texture.h5", keep, std::filesystem::copy_options::overwrite_existing);
   std::filesystem::remove_all(tmp);
   return 0;
 }
