@@ -14,12 +14,11 @@
 
 namespace filogen::texture {
 
-std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid, const TextureParams& p,
-                                      double inner_coarseness_um, std::uint64_t seed, int threads) {
+std::vector<float> body_texture_image(const BodyRaster& raster, const TextureParams& p, double inner_coarseness_um,
+                                      std::uint64_t seed, int threads) {
   std::vector<std::uint8_t> mask(raster.tet.size());
   for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = raster.tet[i] >= 0;
   const Grid& box = raster.box;
-  (void)grid;
   const std::vector<float> edm = distance_map(mask, box, threads);
   Rng inner_rng(seed, "texture-perlin", 0, 0), boundary_rng(seed, "texture-perlin", 0, 1);
   const PerlinNoise inner({inner_coarseness_um, p.inner_smoothness, p.inner_flicker, p.inner_fineness}, inner_rng);
@@ -45,10 +44,9 @@ std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid
 }
 
 BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::array<std::int32_t, 4>>& neighbours,
-                                  const BodyRaster& raster, const std::vector<float>& image, const Grid& grid,
-                                  double quantization, std::uint64_t seed, int threads, SeedingStats& stats) {
+                                  const BodyRaster& raster, const std::vector<float>& image, double quantization,
+                                  std::uint64_t seed, int threads, SeedingStats& stats) {
   const Grid& box = raster.box;
-  (void)grid;
   std::vector<BodyParticles> slices(static_cast<std::size_t>(box.n[2]));
   std::vector<std::int64_t> at_centre(slices.size(), 0);
   parallel_for(box.n[2], threads, [&](std::int64_t iz) {

@@ -34,8 +34,8 @@ struct BodyParticles {
 /// texture. (Read literally, the raw centre-to-centre distance would leave no voxel with α = 0 at
 /// that voxel size, i.e. no cortex at all.) The noises come from the streams (seed,
 /// "texture-perlin", 0, 0) and (…, 1). `inner_coarseness_um` is C_ci already drawn for the cell.
-std::vector<float> body_texture_image(const BodyRaster& raster, const Grid& grid, const TextureParams& params,
-                                      double inner_coarseness_um, std::uint64_t seed, int threads);
+std::vector<float> body_texture_image(const BodyRaster& raster, const TextureParams& params, double inner_coarseness_um,
+                                      std::uint64_t seed, int threads);
 
 struct SeedingStats {
   std::int64_t particles = 0;        ///< Σ_x ⌈Ĩ(x)/Q⌉
@@ -48,8 +48,8 @@ struct SeedingStats {
 /// every particle has a tetrahedron. Random streams (seed, "texture-body", 0, z-slice): the result
 /// does not depend on `threads`.
 BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::array<std::int32_t, 4>>& neighbours,
-                                  const BodyRaster& raster, const std::vector<float>& image, const Grid& grid,
-                                  double quantization, std::uint64_t seed, int threads, SeedingStats& stats);
+                                  const BodyRaster& raster, const std::vector<float>& image, double quantization,
+                                  std::uint64_t seed, int threads, SeedingStats& stats);
 
 struct AdvectionStats {
   std::int64_t inverted_tetrahedra = 0;  ///< tetrahedra with volume ≤ 0 in the new mesh

@@ -3,9 +3,12 @@
 #include "texture_module/frame.h"
 
 #include <algorithm>
+#include <fmt/format.h>
+
 #include <atomic>
 #include <cmath>
 
+#include "common/error.h"
 #include "common/parallel.h"
 
 namespace filogen::texture {
@@ -30,6 +33,11 @@ Grid initial_field_of_view(const TetMesh& mesh, const std::vector<Branch>& branc
     g.n[static_cast<std::size_t>(a)] = 2 * h + 1;
     g.origin_um[a] = c[a] - static_cast<double>(h) * g.voxel_um;
   }
+  constexpr std::int64_t kMaxVoxels = std::int64_t{1} << 31;  // 8 GiB of phantom: certainly a wrong voxel size
+  if (g.size() > kMaxVoxels)
+    throw UsageError(fmt::format("[texture] voxel_size_um = {} gives a field of view of {} × {} × {} voxels (more than "
+                                 "2^31): use a larger voxel or smaller margin_um / reach_xy_um / reach_z_um",
+                                 g.voxel_um, g.n[0], g.n[1], g.n[2]));
   return g;
 }
 

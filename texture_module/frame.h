@@ -26,7 +26,7 @@
 
 namespace filogen::texture {
 
-/// The step-0 grid (see the file comment).
+/// The step-0 grid (see the file comment). Throws UsageError above 2^31 voxels.
 Grid initial_field_of_view(const TetMesh& mesh, const std::vector<Branch>& branches, const TextureParams& params);
 /// The grid of a later step: `previous`'s shape and lattice, centred on `centroid` to the voxel.
 Grid follow_field_of_view(const Grid& previous, Vec3 centroid);

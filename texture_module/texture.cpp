@@ -62,10 +62,10 @@ TextureFrame initialize_texture(const TetMesh& mesh, const std::vector<Branch>& 
                                  "voxel_size_um = {}: use a smaller voxel or a larger body",
                                  mesh.tets.size(), mesh.volume(), p.texture.voxel_size_um));
   t0 = clock::now();
-  const std::vector<float> image = body_texture_image(raster, f.grid, p.texture, inner_coarseness(p), seed, threads);
+  const std::vector<float> image = body_texture_image(raster, p.texture, inner_coarseness(p), seed, threads);
   f.times.body_texture = seconds_since(t0);
   t0 = clock::now();
-  f.body = seed_body_particles(mesh, face_neighbours(mesh), raster, image, f.grid, p.texture.quantization, seed, threads,
+  f.body = seed_body_particles(mesh, face_neighbours(mesh), raster, image, p.texture.quantization, seed, threads,
                                f.seeding);
   f.times.body_particles = seconds_since(t0);
   finish_frame(f, raster, branches, p, threads);

@@ -115,7 +115,7 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
   const Params p = test_params();
   const TextureFrame f = initialize_texture(ellipsoid(), {}, p, 2);
   const BodyRaster raster = rasterize_tetrahedra(ellipsoid(), f.grid, 2);
-  const auto image = body_texture_image(raster, f.grid, p.texture, 1.0, static_cast<std::uint64_t>(p.run.seed), 1);
+  const auto image = body_texture_image(raster, p.texture, 1.0, static_cast<std::uint64_t>(p.run.seed), 1);
   std::int64_t expected = 0;
   for (float v : image) expected += static_cast<std::int64_t>(std::ceil(v / p.texture.quantization));
   EXPECT_EQ(static_cast<std::int64_t>(f.body.size()), expected);
