@@ -17,6 +17,7 @@
 //                             [--keep FILE (copy of the last texture.h5)]
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -118,6 +119,7 @@ int main(int argc, char** argv) {
                frame.times.rasterize_body, frame.times.body_texture, frame.times.body_particles, frame.times.filopodia,
                frame.times.compose, init_write_s);
     double sum_compute = 0, sum_write = 0, sum_read = 0, sum_validate = 0;
+    std::vector<double> totals, computes;
     for (int s = 1; s <= steps; ++s) {
       scene = make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s);
       t0 = now_s();
@@ -140,6 +142,8 @@ int main(int argc, char** argv) {
       }
       const double read = now_s() - t0;
       sum_compute += compute, sum_write += write, sum_read += read, sum_validate += validate;
+      totals.push_back(compute + write + read);
+      computes.push_back(compute);
       fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
                  "write {:.3f} s, read back {:.3f} s (one schema validation of the file: {:.3f} s); {} filopodium "
                  "particles, {} clipped\n",
@@ -147,6 +151,10 @@ int main(int argc, char** argv) {
                  frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles);
     }
     const double per_step = (sum_compute + sum_write + sum_read) / steps;
+    auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+    };
     const auto file_bytes = std::filesystem::file_size(tmp / "texture.h5");
     const double nb = static_cast<double>(frame.body.size()), nf = static_cast<double>(frame.filopodium_labels.size());
     fmt::print("  per step: compute {:.3f} s + write {:.3f} s + read {:.3f} s = {:.3f} s; paper Table II {} s -> "
@@ -154,6 +162,8 @@ int main(int argc, char** argv) {
                "validation of the file ({:.3f} s, common/h5)\n",
                sum_compute / steps, sum_write / steps, sum_read / steps, per_step, preset.paper_s,
                preset.paper_s / per_step, preset.paper_s * steps / sum_compute, sum_validate / steps);
+    fmt::print("  median step: {:.3f} s in all ({:.0f}× faster than Table II), compute {:.3f} s ({:.0f}×)\n",
+               median(totals), preset.paper_s / median(totals), median(computes), preset.paper_s / median(computes));
     fmt::print("  bytes per particle: body {} B in memory and in the file (position 12 + tetrahedron 4 + barycentric "
                "16), filopodium {} B (position 12 + label 2); texture.h5 {:.1f} MB = {:.1f} B per particle with the "
                "compressed images\n",
