@@ -25,6 +25,8 @@
 #include <thread>
 
 #include "common/h5.h"
+#include "common/module_contract.h"
+#include "common/sha256.h"
 #include "common/params.h"
 #include "common/schema.h"
 #include "texture_module/synthetic.h"
@@ -73,6 +75,82 @@ Scene make_scene(const Params& p, bool phospho, double growth_um, Vec3 shift, do
     }
   }
   return s;
+}
+
+/// deformation.h5 of `step` holding the scene (node trees: the root is the primary branch's start,
+/// a side branch hangs on its mother's node nearest to its start).
+void write_deformation(const std::filesystem::path& file, std::int64_t step, const std::string& sha, const Scene& s) {
+  h5::Provenance p;
+  p.module = "filogen-bench-texture";
+  p.step = step;
+  p.params_sha256 = sha;
+  h5::Writer w(file, FileKind::deformation, p);
+  std::vector<double> v;
+  for (const Vec3& q : s.body.vertices) v.insert(v.end(), {q.x, q.y, q.z});
+  std::vector<std::int32_t> t;
+  for (const auto& q : s.body.tets) t.insert(t.end(), q.begin(), q.end());
+  const std::size_t nv = s.body.vertices.size();
+  w.write("/cell/vertices", v, {nv, 3});
+  w.write("/cell/rest_vertices", v, {nv, 3});
+  w.write("/cell/velocities", std::vector<double>(3 * nv, 0.0), {nv, 3});
+  w.write("/cell/tetrahedra", t, {s.body.tets.size(), 4});
+  const Vec3 c = s.body.centroid();
+  w.write("/cell/centroid", std::vector<double>{c.x, c.y, c.z}, {3});
+  std::vector<std::int64_t> id;
+  std::vector<double> pos, orient, vel, rad;
+  std::vector<std::int32_t> k, j, par;
+  std::vector<std::int32_t> mother_first;  // node index of points[1] of each primary branch
+  auto add = [&](Vec3 x, double r, std::int32_t kk, std::int32_t jj, std::int32_t parent) {
+    id.push_back(static_cast<std::int64_t>(id.size()));
+    pos.insert(pos.end(), {x.x, x.y, x.z});
+    orient.insert(orient.end(), {1, 0, 0, 0});
+    vel.insert(vel.end(), {0, 0, 0, 0, 0, 0});
+    rad.push_back(r);
+    k.push_back(kk);
+    j.push_back(jj);
+    par.push_back(parent);
+    return static_cast<std::int32_t>(id.size() - 1);
+  };
+  std::int32_t root = -1, mother_start = -1;
+  const Branch* mother = nullptr;
+  for (const Branch& b : s.branches) {
+    std::int32_t parent;
+    if (b.branch == 0) {
+      root = add(b.points[0], b.radii[0], b.filopodium, 0, -1);
+      parent = root;
+      mother = &b;
+      mother_start = root + 1;
+    } else {
+      std::size_t best = 1;
+      for (std::size_t i = 1; i < mother->points.size(); ++i)
+        if (norm(mother->points[i] - b.points[0]) < norm(mother->points[best] - b.points[0])) best = i;
+      parent = mother_start + static_cast<std::int32_t>(best) - 1;
+    }
+    for (std::size_t i = 1; i < b.points.size(); ++i) parent = add(b.points[i], b.radii[i], b.filopodium, b.branch, parent);
+  }
+  (void)root;
+  const std::size_t nn = id.size();
+  w.write("/filopodia/nodes/id", id, {nn});
+  w.write("/filopodia/nodes/position", pos, {nn, 3});
+  w.write("/filopodia/nodes/orientation", orient, {nn, 4});
+  w.write("/filopodia/nodes/velocity", vel, {nn, 6});
+  w.write("/filopodia/nodes/radius", rad, {nn});
+  w.write("/filopodia/nodes/filopodium", k, {nn});
+  w.write("/filopodia/nodes/branch", j, {nn});
+  w.write("/filopodia/nodes/parent", par, {nn});
+  w.commit();
+}
+
+/// Wall time of one module invocation (argument parsing and input validation included), in process.
+double time_module(const std::vector<std::string>& args) {
+  std::vector<std::string> all = {"filogen-texture"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  const double t0 = now_s();
+  const auto inv = parse_module_command_line(Module::texture, summary, static_cast<int>(argv.size()), argv.data());
+  run(*inv);
+  return now_s() - t0;
 }
 
 }  // namespace
@@ -169,6 +247,27 @@ int main(int argc, char** argv) {
                "compressed images\n",
                3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), 3 * sizeof(float) + sizeof(std::uint16_t),
                file_bytes / 1e6, static_cast<double>(file_bytes) / (nb + nf));
+    // The module itself, as the supervisor runs it (one invocation per step; here in process).
+    const std::filesystem::path params_file = std::filesystem::path(FILOGEN_SOURCE_DIR) / "examples" / preset.file;
+    const std::string sha = sha256_file(params_file);
+    const auto d = [&](int i) { return (tmp / fmt::format("deformation{}.h5", i)).string(); };
+    const auto t = [&](int i) { return (tmp / fmt::format("texture{}.h5", i)).string(); };
+    write_deformation(d(0), 0, sha, make_scene(p, preset.phospho, 0.0, {}, 0.0));
+    const double module_init =
+        time_module({"--params", params_file.string(), "--step", "0", "--init", "--deformation", d(0), "--out", t(0),
+                     "--log-level", "warn"});
+    std::vector<double> module_steps;
+    for (int s = 1; s <= steps; ++s) {
+      write_deformation(d(s), s, sha, make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s));
+      module_steps.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(s),
+                                          "--prev-deformation", d(s - 1), "--deformation", d(s), "--texture", t(s - 1),
+                                          "--out", t(s), "--log-level", "warn"}));
+      std::filesystem::remove(d(s - 1));
+      std::filesystem::remove(t(s - 1));
+    }
+    fmt::print("  module (parse + validate inputs + run + write, in process): step 0 {:.3f} s; later steps median {:.3f} s "
+               "= {:.0f}× faster than Table II's {} s\n",
+               module_init, median(module_steps), preset.paper_s / median(module_steps), preset.paper_s);
   }
   if (!keep.empty()) std::filesystem::copy_file(tmp / "texture.h5", keep, std::filesystem::copy_options::overwrite_existing);
   std::filesystem::remove_all(tmp);
