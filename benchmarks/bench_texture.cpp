@@ -9,7 +9,9 @@
 // phospho-defective: 5 filopodia of r = 1.0 → 0.3 µm, 8 µm long, each with 2 side branches of
 // 3 µm), at the preset's phantom voxel (0.126 µm). It times step 0 (rasterization, EDT, Perlin,
 // seeding), then `--steps` steps, each with a new smooth deformation and a 0.2 µm translation of
-// the body and 0.1 µm of filopodium growth, and prints per step the computation (advection,
+// the body and 0.1 µm of filopodium growth (the synthetic star body has slivers, smallest / mean
+// tetrahedron volume 4e-5, and the growing deformation inverts one of them, carrying no particle,
+// in the last steps: the count is printed), and prints per step the computation (advection,
 // rasterization of M_b and of every M_φ, filopodium particles, labels and phantom), the write
 // of texture.h5 (deflate-compressed images) and the read of the particles back, and the bytes per
 // particle in memory and in the file.
@@ -199,7 +201,7 @@ int main(int argc, char** argv) {
     double sum_compute = 0, sum_write = 0, sum_read = 0, sum_validate = 0;
     std::vector<double> totals, computes;
     for (int s = 1; s <= steps; ++s) {
-      scene = make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s);
+      scene = make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.01 * s);
       t0 = now_s();
       frame = advance_texture(std::move(frame), scene.body, scene.branches, p, threads);
       const double compute = now_s() - t0;
@@ -224,9 +226,10 @@ int main(int argc, char** argv) {
       computes.push_back(compute);
       fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
                  "write {:.3f} s, read back {:.3f} s (one schema validation of the file: {:.3f} s); {} filopodium "
-                 "particles, {} clipped\n",
+                 "particles, {} clipped, {} inverted tetrahedra\n",
                  s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
-                 frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles);
+                 frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles,
+                 frame.advection.inverted_tetrahedra);
     }
     const double per_step = (sum_compute + sum_write + sum_read) / steps;
     auto median = [](std::vector<double> v) {
@@ -255,13 +258,13 @@ int main(int argc, char** argv) {
     write_deformation(d(0), 0, sha, make_scene(p, preset.phospho, 0.0, {}, 0.0));
     const double module_init =
         time_module({"--params", params_file.string(), "--step", "0", "--init", "--deformation", d(0), "--out", t(0),
-                     "--log-level", "warn"});
+                     "--log-level", "error"});
     std::vector<double> module_steps;
     for (int s = 1; s <= steps; ++s) {
-      write_deformation(d(s), s, sha, make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.02 * s));
+      write_deformation(d(s), s, sha, make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.01 * s));
       module_steps.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(s),
                                           "--prev-deformation", d(s - 1), "--deformation", d(s), "--texture", t(s - 1),
-                                          "--out", t(s), "--log-level", "warn"}));
+                                          "--out", t(s), "--log-level", "error"}));
       std::filesystem::remove(d(s - 1));
       std::filesystem::remove(t(s - 1));
     }

@@ -194,3 +194,26 @@ TEST(RasterizeSurface, RaysThroughVerticesAndEdgesAreCountedOnce) {
   EXPECT_GE(centre_row, 7);
   EXPECT_LE(centre_row, 9);
 }
+
+// The synthetic meshes of the tests and the benchmark: every tetrahedron positively oriented,
+// conforming (interior faces shared by exactly two), and the volume the sum of the parts.
+TEST(SyntheticMesh, EllipsoidIsPositivelyOrientedAndConforming) {
+  for (const auto& radial : {std::function<double(Vec3)>(nullptr), std::function<double(Vec3)>([](Vec3 d) {
+         return 1.0 + 0.08 * (0.6 * std::sin(3.0 * std::atan2(d.y, d.x)) * (1.0 - d.z * d.z) + 0.4 * d.x * d.y);
+       })}) {
+    const TetMesh m = ellipsoid_mesh(13.6, 10.5, 3.4, 14, {}, radial);
+    double vmin = 1e30, vsum = 0;
+    for (std::size_t t = 0; t < m.tets.size(); ++t) {
+      const double v = m.signed_volume(t);
+      vmin = std::min(vmin, v);
+      vsum += v;
+    }
+    EXPECT_GT(vmin, 0.0);
+    std::printf("smallest / mean tetrahedron volume = %.3g\n", vmin / (vsum / m.tets.size()));
+    const auto nb = face_neighbours(m);
+    std::int64_t boundary = 0;
+    for (const auto& n : nb)
+      for (auto x : n) boundary += x < 0;
+    EXPECT_EQ(boundary, 6 * 2 * 14 * 14);  // two triangles per boundary cube face
+  }
+}
