@@ -108,6 +108,10 @@ Grid read_grid(const h5::Reader& r, const std::string& what) {
       g.n = {static_cast<std::int64_t>(d.shape.at(2)), static_cast<std::int64_t>(d.shape.at(1)),
              static_cast<std::int64_t>(d.shape.at(0))};
     }
+  if (g.size() <= 0)
+    throw InputError(fmt::format("{}: /phantom is empty ({} × {} × {} voxels): the previous step's field of view is "
+                                 "needed to keep the grid",
+                                 what, g.n[0], g.n[1], g.n[2]));
   return g;
 }
 
