@@ -242,7 +242,7 @@ struct MotionParams {
 /// [texture]: particles, Perlin texture, phantom and label grid (paper II-C, Table I "Texture").
 struct TextureParams {
   double voxel_size_um = 0.126;       ///< isotropic phantom voxel size (paper: 0.126 µm)
-  Drawn inner_coarseness = 1.0;       ///< C_ci
+  Drawn inner_coarseness = 1.0;       ///< C_ci [µm] (meanings of C, S, Fl, Fi: texture_module/perlin.h)
   double inner_smoothness = 0.3;      ///< S_ci
   double inner_flicker = 1.0;         ///< Fl_ci
   double inner_fineness = 6.0;        ///< Fi_ci
@@ -264,16 +264,23 @@ struct TextureParams {
   template <class V>
   void visit(V& v) {
     v(voxel_size_um, "voxel_size_um", "isotropic phantom voxel size [µm] (paper: 0.126)", Range::open(0.0, 10.0));
-    v(inner_coarseness, "inner_coarseness", "C_ci: coarseness of the inner Perlin noise", Range::positive());
-    v(inner_smoothness, "inner_smoothness", "S_ci: smoothness (persistence) of the inner noise",
-      Range::closed(0.0, 1.0));
-    v(inner_flicker, "inner_flicker", "Fl_ci: flickering of the inner noise", Range::non_negative());
-    v(inner_fineness, "inner_fineness", "Fi_ci: fineness (octaves) of the inner noise", Range::closed(1, 16));
-    v(boundary_coarseness, "boundary_coarseness", "C_cb: coarseness of the cortical Perlin noise",
+    v(inner_coarseness, "inner_coarseness",
+      "C_ci: coarseness of the inner Perlin noise [µm]: first-octave lattice spacing, the largest blobs "
+      "(texture_module/perlin.h)",
       Range::positive());
-    v(boundary_smoothness, "boundary_smoothness", "S_cb: smoothness of the cortical noise", Range::closed(0.0, 1.0));
-    v(boundary_flicker, "boundary_flicker", "Fl_cb: flickering of the cortical noise", Range::non_negative());
-    v(boundary_fineness, "boundary_fineness", "Fi_cb: fineness (octaves) of the cortical noise",
+    v(inner_smoothness, "inner_smoothness", "S_ci: smoothness of the inner noise: persistence, octave o has amplitude S^o",
+      Range::closed(0.0, 1.0));
+    v(inner_flicker, "inner_flicker", "Fl_ci: flickering of the inner noise: contrast gain, ρ = clamp(½ + Fl·n̂, 0, 1)",
+      Range::non_negative());
+    v(inner_fineness, "inner_fineness", "Fi_ci: fineness of the inner noise: number of octaves (rounded)",
+      Range::closed(1, 16));
+    v(boundary_coarseness, "boundary_coarseness",
+      "C_cb: coarseness of the cortical Perlin noise [µm]: first-octave lattice spacing", Range::positive());
+    v(boundary_smoothness, "boundary_smoothness", "S_cb: smoothness of the cortical noise: persistence",
+      Range::closed(0.0, 1.0));
+    v(boundary_flicker, "boundary_flicker", "Fl_cb: flickering of the cortical noise: contrast gain",
+      Range::non_negative());
+    v(boundary_fineness, "boundary_fineness", "Fi_cb: fineness of the cortical noise: number of octaves (rounded)",
       Range::closed(1, 16));
     v(boundary_width_um, "boundary_width_um", "w: width of the bright cortical band (Eq. 12) [µm]",
       Range::non_negative());

@@ -148,11 +148,18 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
 
 TEST(BodyTexture, ThreadCountDoesNotChangeTheParticles) {
   const Params p = test_params();
-  const TextureFrame a = initialize_texture(ellipsoid(), {}, p, 1), b = initialize_texture(ellipsoid(), {}, p, 2);
+  TextureFrame a = initialize_texture(ellipsoid(), {}, p, 1), b = initialize_texture(ellipsoid(), {}, p, 2);
   EXPECT_EQ(a.body.position, b.body.position);
   EXPECT_EQ(a.body.tet, b.body.tet);
   EXPECT_EQ(a.body.barycentric, b.body.barycentric);
   EXPECT_EQ(a.phantom, b.phantom);
+  EXPECT_EQ(a.labels, b.labels);
+  // And a later step.
+  const TetMesh moved = transformed(ellipsoid(), [](Vec3 v) { return v + Vec3{0.3 + 0.02 * std::sin(v.y), 0.1, 0.0}; });
+  const TextureFrame a1 = advance_texture(std::move(a), moved, {}, p, 1), b1 = advance_texture(std::move(b), moved, {}, p, 2);
+  EXPECT_EQ(a1.body.position, b1.body.position);
+  EXPECT_EQ(a1.phantom, b1.phantom);
+  EXPECT_EQ(a1.labels, b1.labels);
 }
 
 // p' = A p + b for every vertex moves every particle to A p + b: barycentric interpolation is
