@@ -10,3 +10,6 @@ target_compile_definitions(filogen-bench-microscope PRIVATE FILOGEN_SOURCE_DIR="
 add_executable(filogen-bench-deformation bench_deformation.cpp)
 target_link_libraries(filogen-bench-deformation PRIVATE filogen_deformation filogen_geometry)
 target_compile_definitions(filogen-bench-deformation PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(filogen-bench-texture bench_texture.cpp)
+target_link_libraries(filogen-bench-texture PRIVATE filogen_texture)
+target_compile_definitions(filogen-bench-texture PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

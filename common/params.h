@@ -253,7 +253,7 @@ struct MotionParams {
 /// [texture]: particles, Perlin texture, phantom and label grid (paper II-C, Table I "Texture").
 struct TextureParams {
   double voxel_size_um = 0.126;       ///< isotropic phantom voxel size (paper: 0.126 µm)
-  Drawn inner_coarseness = 1.0;       ///< C_ci
+  Drawn inner_coarseness = 1.0;       ///< C_ci [µm] (meanings of C, S, Fl, Fi: texture_module/perlin.h)
   double inner_smoothness = 0.3;      ///< S_ci
   double inner_flicker = 1.0;         ///< Fl_ci
   double inner_fineness = 6.0;        ///< Fi_ci
@@ -265,22 +265,33 @@ struct TextureParams {
   double transition_width_um = 0.05;  ///< s: width of the blending strip (Eq. 12)
   double quantization = 64.0;         ///< Q: intensity per particle
   double m_axial_per_um = 5.0;        ///< M_axial (see the presets for the mapping)
-  double m_radial_per_um2 = 4.0;      ///< M_radial: particles per disc = M_radial·r²
+  double m_radial_per_um2 = 252.0;    ///< M_radial: particles per disc = M_radial·r² (Table I 4 / 0.126², docs/presets.md)
   double margin_um = 2.0;             ///< empty margin around the cell in the field of view
+  double reach_xy_um = 8.0;           ///< room kept in x and y beyond the body for filopodia (ours)
+  double reach_z_um = 1.0;            ///< room kept in z beyond the body for filopodia (ours)
+  double inner_intensity = 128.0;     ///< peak of Ĩ_ci (Eq. 10) in phantom units (ours, 8-bit reading)
+  double boundary_intensity = 255.0;  ///< peak of Ĩ_cb (Eq. 11) in phantom units (ours, 8-bit reading)
 
   template <class V>
   void visit(V& v) {
     v(voxel_size_um, "voxel_size_um", "isotropic phantom voxel size [µm] (paper: 0.126)", Range::open(0.0, 10.0));
-    v(inner_coarseness, "inner_coarseness", "C_ci: coarseness of the inner Perlin noise", Range::positive());
-    v(inner_smoothness, "inner_smoothness", "S_ci: smoothness (persistence) of the inner noise",
-      Range::closed(0.0, 1.0));
-    v(inner_flicker, "inner_flicker", "Fl_ci: flickering of the inner noise", Range::non_negative());
-    v(inner_fineness, "inner_fineness", "Fi_ci: fineness (octaves) of the inner noise", Range::closed(1, 16));
-    v(boundary_coarseness, "boundary_coarseness", "C_cb: coarseness of the cortical Perlin noise",
+    v(inner_coarseness, "inner_coarseness",
+      "C_ci: coarseness of the inner Perlin noise [µm]: first-octave lattice spacing, the largest blobs "
+      "(texture_module/perlin.h)",
       Range::positive());
-    v(boundary_smoothness, "boundary_smoothness", "S_cb: smoothness of the cortical noise", Range::closed(0.0, 1.0));
-    v(boundary_flicker, "boundary_flicker", "Fl_cb: flickering of the cortical noise", Range::non_negative());
-    v(boundary_fineness, "boundary_fineness", "Fi_cb: fineness (octaves) of the cortical noise",
+    v(inner_smoothness, "inner_smoothness", "S_ci: smoothness of the inner noise: persistence, octave o has amplitude S^o",
+      Range::closed(0.0, 1.0));
+    v(inner_flicker, "inner_flicker", "Fl_ci: flickering of the inner noise: contrast gain, ρ = clamp(½ + Fl·n̂, 0, 1)",
+      Range::non_negative());
+    v(inner_fineness, "inner_fineness", "Fi_ci: fineness of the inner noise: number of octaves (rounded)",
+      Range::closed(1, 16));
+    v(boundary_coarseness, "boundary_coarseness",
+      "C_cb: coarseness of the cortical Perlin noise [µm]: first-octave lattice spacing", Range::positive());
+    v(boundary_smoothness, "boundary_smoothness", "S_cb: smoothness of the cortical noise: persistence",
+      Range::closed(0.0, 1.0));
+    v(boundary_flicker, "boundary_flicker", "Fl_cb: flickering of the cortical noise: contrast gain",
+      Range::non_negative());
+    v(boundary_fineness, "boundary_fineness", "Fi_cb: fineness of the cortical noise: number of octaves (rounded)",
       Range::closed(1, 16));
     v(boundary_width_um, "boundary_width_um", "w: width of the bright cortical band (Eq. 12) [µm]",
       Range::non_negative());
@@ -288,10 +299,21 @@ struct TextureParams {
       Range::positive());
     v(quantization, "quantization", "Q: fluorescence intensity carried by one particle", Range::positive());
     v(m_axial_per_um, "m_axial_per_um", "M_axial: filopodium sampling discs per µm of axis", Range::positive());
-    v(m_radial_per_um2, "m_radial_per_um2", "M_radial: particles per disc = M_radial · r² [1/µm²]",
+    v(m_radial_per_um2, "m_radial_per_um2",
+      "M_radial: particles per disc = M_radial · r² [1/µm²] (Table I value / 0.126², docs/presets.md)",
       Range::positive());
     v(margin_um, "margin_um", "empty margin kept around the cell in the field of view [µm]",
       Range::non_negative());
+    v(reach_xy_um, "reach_xy_um",
+      "room kept in x and y beyond the initial body and filopodia for filopodium growth [µm] "
+      "(the field of view follows the cell centroid; docs/texture.md)",
+      Range::non_negative());
+    v(reach_z_um, "reach_z_um", "room kept in z beyond the initial body and filopodia [µm] (docs/texture.md)",
+      Range::non_negative());
+    v(inner_intensity, "inner_intensity",
+      "peak intensity of the inner texture Ĩ_ci (Eq. 10); particles per voxel = ⌈Ĩ/Q⌉", Range::positive());
+    v(boundary_intensity, "boundary_intensity",
+      "peak intensity of the cortical texture Ĩ_cb (Eq. 11); particles per voxel = ⌈Ĩ/Q⌉", Range::positive());
   }
   void check() const {}
 };
