@@ -27,3 +27,6 @@ filogen_module_test(test_geometry_module filogen-geometry)
 filogen_module_test(test_microscope_module filogen-microscope)
 filogen_module_test(test_texture_module filogen-texture)
 target_link_libraries(test_texture_module PRIVATE filogen_texture)  # synthetic scenes
+filogen_module_test(test_deformation_module filogen-deformation)
+add_dependencies(test_deformation_module filogen-geometry)
+target_link_libraries(test_deformation_module PRIVATE Eigen3::Eigen)
