@@ -109,8 +109,9 @@ Trajectory::Trajectory(const MotionParams& motion, std::uint64_t seed, double dt
     while (std::getline(in, line)) {
       ++number;
       if (line.empty() || line[0] == '#') continue;
-      std::replace(line.begin(), line.end(), ',', ' ');
-      std::istringstream row(line);
+      std::string fields = line;
+      std::replace(fields.begin(), fields.end(), ',', ' ');
+      std::istringstream row(fields);
       double t, x, y, z;
       if (!(row >> t >> x >> y >> z)) {
         if (t_.empty() && number == 1) continue;  // a header
