@@ -4,7 +4,6 @@
 #include <Eigen/Cholesky>
 #include <chrono>
 #include <cmath>
-#include <map>
 
 #include "common/error.h"
 #include "deformation_module/rotation.h"
@@ -44,7 +43,10 @@ Eigen::Matrix<double, 6, 12> base_jacobian(const TetBody& body, const Eigen::Vec
 
 namespace {
 
-constexpr double kComplianceRefreshRad = 0.02;
+constexpr double kComplianceRefreshRad = 0.05;
+/// Largest ratio of the mass and drag terms to the stiffness terms on the diagonal of the body's
+/// implicit-Euler matrix for which a factor is reused for another h by scaling.
+constexpr double kNegligibleInertia = 1e-6;
 
 /// v_i ← R v_i for every 3-block of v.
 Eigen::VectorXd rotate_blocks(const Eigen::Matrix3d& R, Eigen::VectorXd v) {
@@ -89,17 +91,18 @@ struct CoupledSystem::Impl {
   PhaseTimes times;
   Eigen::SparseMatrix<double> body_A;
   LinearizedObject body_lo;
-  /// Body factorizations (and the compliance columns A_c⁻¹ H_cᵀ made with them) by step size h:
-  /// with reuse_body_factorization they are kept for the whole `integrate` interval.
+  /// The body factorization (and the compliance columns A_c⁻¹ H_cᵀ made with it). With
+  /// reuse_body_factorization it is kept for the whole `integrate` interval (see step()).
   struct BodyFactor {
     SparseCholesky solver{SparseCholesky::Kind::body};
     bool factorized = false;
+    double h = 0.0;          // the step it was made for
     Eigen::VectorXd x_ref;   // body positions when factorized: the factor's frame
     Eigen::MatrixXd HcT, C;  // H_cᵀ and A_c⁻¹ H_cᵀ in the factor's frame, 3n × 6m
     bool has_compliance = false;
     std::vector<Eigen::Matrix3d> base_rotation;  // base tetrahedra's rotations (factor's frame) for C
   };
-  std::map<double, BodyFactor> body_factors;
+  BodyFactor factor;
   int analyses = 0, factorizations = 0;
   std::vector<SparseCholesky> tree_solvers;
   std::vector<Eigen::VectorXd> tree_mass, tree_drag;
@@ -216,24 +219,41 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     for (int c = 0; c < 3; ++c) lo.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
   }
   Eigen::VectorXd b;
-  if (!s.settings.reuse_body_factorization) s.body_factors.clear();
-  Impl::BodyFactor& factor = s.body_factors[h];
-  implicit_euler_system(lo, s.v, h, s.settings.damping, factor.factorized ? nullptr : &s.body_A, b);
+  // A factor made for another step h_f serves h as A(h) ≈ c A(h_f), c = (h r_K + h²)/(h_f r_K + h_f²),
+  // when the mass and drag terms of A are negligible against the stiffness terms (a cell in
+  // water: ≈ 1e-9 of them); otherwise, or without reuse, the matrix is factorized again.
+  Impl::BodyFactor& factor = s.factor;
+  const double rK = s.settings.damping.stiffness_s, rM = s.settings.damping.mass_per_s;
+  auto stiffness_weight = [&](double step) { return step * rK + step * step; };
+  auto scalable = [&](double step) {
+    double worst = 0.0;
+    for (Eigen::Index i = 0; i < lo.mass.size(); ++i)
+      worst = std::max(worst, (lo.mass(i) * (1.0 + step * rM) + step * lo.drag(i)) /
+                                  (stiffness_weight(step) * std::max(lo.K.coeff(i, i), 1e-300)));
+    return worst < kNegligibleInertia;
+  };
+  const bool refactor = !s.settings.reuse_body_factorization || !factor.factorized ||
+                        (h != factor.h && !(scalable(h) && scalable(factor.h)));
+  implicit_euler_system(lo, s.v, h, s.settings.damping, refactor ? &s.body_A : nullptr, b);
   lap(s.times.body_assembly);
-  if (!factor.factorized) {
+  if (refactor) {
     factor.solver.factorize(s.body_A, "cell body");
     factor.factorized = true;
+    factor.h = h;
     factor.x_ref = s.x;
-    s.analyses += factor.solver.analyses();
+    factor.has_compliance = false;
+    s.analyses = factor.solver.analyses();
     ++s.factorizations;
+    ++s.times.factorizations;
   }
+  const double scale = stiffness_weight(factor.h) / stiffness_weight(h);  // A(h)⁻¹ ≈ scale · A(h_f)⁻¹
   // A reused factor was made in another orientation of the body: A(R x) = R A(x) Rᵀ for a rigid
   // rotation R (mass, drag and handle springs are isotropic per vertex), so solve in the
   // factor's frame, A⁻¹ ≈ R_g A_ref⁻¹ R_gᵀ with R_g the body's best-fit rotation since then.
   // Without this the frozen matrix misses the turn of the weakly held rigid modes and the step
   // becomes unstable.
   const Eigen::Matrix3d Rg = global_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
-  Eigen::VectorXd dv = rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
+  Eigen::VectorXd dv = scale * rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
   lap(s.times.body_factorization);
 
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
@@ -300,9 +320,10 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
       factor.C = factor.solver.solve(factor.HcT);  // A_ref⁻¹ H_cᵀ
       factor.has_compliance = true;
       factor.base_rotation = base_rotation;
+      ++s.times.compliance_updates;
     }
     // Back in the world frame: W_c = R6 (H_refᵀ-frame W) R6ᵀ with R6 = diag(R_g, R_g) per base.
-    Eigen::MatrixXd W = h * h * (factor.HcT.transpose() * factor.C);
+    Eigen::MatrixXd W = h * h * scale * (factor.HcT.transpose() * factor.C);
     for (Eigen::Index i = 0; i < W.rows(); i += 3)
       for (Eigen::Index j = 0; j < W.cols(); j += 3) W.block<3, 3>(i, j) = Rg * W.block<3, 3>(i, j) * Rg.transpose();
     std::vector<Eigen::MatrixXd> Cf(m);
@@ -338,7 +359,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     // ---- corrective motion (Eqs. 8, 9) ----------------------------------------------------------
     Eigen::VectorXd lambda_ref = lambda;
     for (Eigen::Index i = 0; i < lambda.size(); i += 3) lambda_ref.segment<3>(i) = Rg.transpose() * lambda.segment<3>(i);
-    dv -= h * rotate_blocks(Rg, factor.C * lambda_ref);
+    dv -= h * scale * rotate_blocks(Rg, factor.C * lambda_ref);
     for (std::size_t k = 0; k < m; ++k) dq[k] += h * (Cf[k] * lambda.segment<6>(6 * k));
   }
 
@@ -384,7 +405,7 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
   const double h_nominal = s.settings.step_s;
   IntegrationReport out;
   s.times = PhaseTimes{};
-  s.body_factors.clear();
+  s.factor.factorized = false;  // one factorization per interval at most (unless h cannot be scaled)
   Eigen::VectorXd f;
   double t = 0.0, h = h_nominal;
   while (t < duration * (1.0 - 1e-12)) {

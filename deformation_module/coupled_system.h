@@ -69,8 +69,8 @@ struct CouplingSettings {
   double viscosity_pn_s_per_um2 = 1e-3;  ///< η of the medium (water: 1e-3 Pa·s)
   double tolerance_um = 1e-4;            ///< Gauss–Seidel stops when every predicted violation is below this
   std::int64_t max_iterations = 200;
-  /// Factorize the body's implicit-Euler matrix once per `integrate` (and again only when h
-  /// changes) instead of at every internal step. The forces stay exact; only the Jacobian of
+  /// Factorize the body's implicit-Euler matrix once per `integrate` instead of at every
+  /// internal step (a shorter step of the step control reuses it scaled, see step()). The forces stay exact; only the Jacobian of
   /// the step is frozen at the interval's start (a Rosenbrock-W-like implicit Euler), so the
   /// quasi-static state reached is the same, the path to it slightly different (see the
   /// convergence table in docs/benchmarks/deformation.txt). The compliance W uses the same
@@ -97,6 +97,7 @@ struct CouplingReport {
 /// deterministic).
 struct PhaseTimes {
   double body_assembly = 0, body_factorization = 0, trees = 0, coupling = 0, update = 0;
+  int factorizations = 0, compliance_updates = 0;  ///< of the body matrix; of A_c⁻¹ H_cᵀ
 };
 
 /// What `integrate` did over one interval.

@@ -410,9 +410,10 @@ void run(const ModuleInvocation& inv) {
     log::warn("base coupling did not reach {} µm within {} Gauss–Seidel sweeps (left {:.3g} µm)",
               settings.coupling.tolerance_um, settings.coupling.max_iterations, ir.max_residual_um);
   write_output(inv, out);
-  log::info("time in body assembly {:.3f} s, body factorization {:.3f} s, filopodia {:.3f} s, coupling {:.3f} s, "
-            "update {:.3f} s",
-            ir.times.body_assembly, ir.times.body_factorization, ir.times.trees, ir.times.coupling, ir.times.update);
+  log::info("time in body assembly {:.3f} s, body factorization and solves {:.3f} s ({} factorizations), filopodia "
+            "{:.3f} s, coupling {:.3f} s ({} compliance updates), update {:.3f} s",
+            ir.times.body_assembly, ir.times.body_factorization, ir.times.factorizations, ir.times.trees,
+            ir.times.coupling, ir.times.compliance_updates, ir.times.update);
   log::info("deformation step {}: {} internal steps ({} redone), {} filopodia, {:.3f} s", inv.step, ir.steps,
             ir.rejected_steps,
             out.models.size(), std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());

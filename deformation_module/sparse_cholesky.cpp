@@ -6,7 +6,24 @@
 
 #include "common/error.h"
 
+// CHOLMOD's BLAS (OpenBLAS) and OpenMP threads are set to one: on the matrices here (a few
+// thousand DoF, many solves per factorization) their spinning threads cost 3× more wall time on a
+// 2-core machine than they save (measured on the overexpressing preset's step). Weak symbols, so
+// any BLAS / OpenMP runtime works.
+extern "C" void openblas_set_num_threads(int) __attribute__((weak));
+extern "C" void omp_set_num_threads(int) __attribute__((weak));
+
 namespace filogen::deformation {
+namespace {
+void single_threaded_dense_kernels() {
+  static const bool once = [] {
+    if (openblas_set_num_threads) openblas_set_num_threads(1);
+    if (omp_set_num_threads) omp_set_num_threads(1);
+    return true;
+  }();
+  (void)once;
+}
+}  // namespace
 
 struct SparseCholesky::Impl {
   Kind kind;
@@ -16,6 +33,7 @@ struct SparseCholesky::Impl {
 };
 
 SparseCholesky::SparseCholesky(Kind kind) : impl_(std::make_unique<Impl>()) {
+  single_threaded_dense_kernels();
   impl_->kind = kind;
   cholmod_common& c = impl_->solver.cholmod();
   if (kind == Kind::tree) {
