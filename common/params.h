@@ -182,7 +182,7 @@ struct DeformationParams {
   double young_modulus_cell_kpa = 50.0;       ///< E_c
   double poisson_cell = 0.4;                  ///< ν_c
   double density_pg_per_um3 = 1.0;            ///< mass density (water: 1 pg/µm³)
-  double internal_step_s = 0.5;               ///< h: implicit-Euler step inside one ΔT
+  double internal_step_s = 5.0;               ///< h: nominal implicit-Euler step inside one ΔT (step control shortens it)
   double rayleigh_stiffness_s = 0.1;          ///< r_K in B = r_K K + r_M M
   double rayleigh_mass_per_s = 0.1;           ///< r_M
   double cell_pressure_pa = 500.0;            ///< P_cb: magnitude of the random surface pressures

@@ -420,22 +420,25 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
       // definite) is retried shorter; at the smallest step the error stands.
       if (e.code() != ExitCode::numerical || h_try <= h_nominal * kSmallestStepFraction) throw;
       restore(before);
-      h = 0.5 * h_try;
+      h = 0.25 * h_try;
       ++out.rejected_steps;
       continue;
     }
     const double badness = std::max({r.beam_rotation_change_rad / kBeamRotationLimitRad,
                                       r.beam_stretch_change / kBeamStretchLimit, r.body_displacement_um / body_limit_um});
+    // The indicators grow like h² (a linearization error), so the next step is sized for
+    // badness ≈ 0.8, within [¼, 4]× the last one.
+    const double resize = std::clamp(0.9 / std::sqrt(std::max(badness, 1e-12)), 0.25, 4.0);
     if (!(badness <= 1.0) && h_try > h_nominal * kSmallestStepFraction) {
       restore(before);
-      h = 0.5 * h_try;
+      h = std::max(std::isfinite(badness) ? resize * h_try : 0.25 * h_try, h_nominal * kSmallestStepFraction);
       ++out.rejected_steps;
       continue;
     }
     t += h_try;
     ++out.steps;
     out.smallest_step_s = std::min(out.smallest_step_s, h_try);
-    if (badness < 0.5) h = std::min(h_nominal, 2.0 * h);
+    h = std::min(h_nominal, std::max(h_try, resize * h_try));
     out.max_iterations = std::max(out.max_iterations, r.iterations);
     out.max_residual_um = std::max(out.max_residual_um, r.residual_um);
     out.max_violation_um = std::max(out.max_violation_um, r.violation_um);

@@ -104,7 +104,7 @@ struct PhaseTimes {
 struct IntegrationReport {
   PhaseTimes times;
   std::int64_t steps = 0;           ///< accepted internal steps
-  std::int64_t rejected_steps = 0;  ///< steps redone with h/2
+  std::int64_t rejected_steps = 0;  ///< steps redone shorter
   double smallest_step_s = 1e300;
   std::int64_t max_iterations = 0;  ///< Gauss–Seidel sweeps, worst step
   double max_residual_um = 0.0, max_violation_um = 0.0, max_violation_rad = 0.0;
@@ -131,11 +131,12 @@ class CoupledSystem {
   const CouplingSettings& settings() const;
 
   /// Integrates over `duration_s` with internal steps of the nominal h (settings.step_s),
-  /// shortened to end on the interval. Step-size control: a step is redone with h/2 when it
+  /// shortened to end on the interval. Step-size control: a step is redone shorter when it
   /// changed a beam element's deformational rotation by more than 0.2 rad or its stretch by more
   /// than 2%, or moved a body vertex by more than 5% of the body's equivalent radius — the
   /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
-  /// out in one step, a fast turn); after an easy step h grows ×2 back to the nominal value.
+  /// out in one step, a fast turn). The indicators scale like h², so each next (or retried) step
+  /// is sized for 0.8 of the limits, between ¼ and 4 times the last, never above the nominal h.
   IntegrationReport integrate(double duration_s, const LoadFunction& loads, Handle handle);
 
   /// The dynamic state, to take a step back (step-size control).

@@ -400,7 +400,7 @@ void run(const ModuleInvocation& inv) {
   ie.residual_unit = "inverted tetrahedra";
   ie.status = r.inverted == 0 ? SolverSummary::Status::converged : SolverSummary::Status::failed;
   ie.message = fmt::format(
-      "{} internal steps (nominal h {:.4g} s, smallest {:.4g} s, {} redone with h/2), elastic energy {:.4g} pN·µm, {} "
+      "{} internal steps (nominal h {:.4g} s, smallest {:.4g} s, {} redone shorter), elastic energy {:.4g} pN·µm, {} "
       "inverted tetrahedra, {} beam trees",
       ir.steps, settings.coupling.step_s, ir.smallest_step_s, ir.rejected_steps, r.elastic_energy, r.inverted,
       r.filopodia.size());
