@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <map>
 #include <mutex>
 #include <stdexcept>
 
@@ -225,6 +226,9 @@ struct Writer::Impl {
   const FileSchema* schema = nullptr;
   Handle file;
   bool committed = false;
+  /// Value ranges of the datasets written, computed from the caller's buffers (commit() checks
+  /// them instead of reading the values back).
+  std::map<std::string, detail::ValueRange> ranges;
 
   [[noreturn]] void io_fail(const std::string& what) const {
     throw IoError(fmt::format("{}: {}", tmp_path.string(), what));
@@ -275,6 +279,8 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   if (count != data.size())
     throw std::logic_error(fmt::format("{}: {} values for a shape of {} elements", path, data.size(), count));
 
+  impl_->ranges[path] = detail::value_range(data.data(), data.size());
+
   std::vector<hsize_t> dims(shape.begin(), shape.end());
   Handle space(dims.empty() ? H5Screate(H5S_SCALAR)
                             : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
@@ -283,6 +289,8 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   Handle dcpl = untimed(H5P_DATASET_CREATE);
   const bool nonempty = count > 0;
   if (spec->compress && dims.size() == 3 && nonempty) {
+    // One chunk per z-slice; shuffle + deflate level 1: the images are mostly background, and
+    // higher levels cost several times the time for a few per cent of size.
     const hsize_t chunk[3] = {1, dims[1], dims[2]};
     H5Pset_chunk(dcpl.get(), 3, chunk);
     H5Pset_shuffle(dcpl.get());
@@ -333,8 +341,14 @@ void Writer::commit() {
   if (impl_->committed) throw std::logic_error("Writer::commit called twice");
   if (H5Fflush(impl_->file.get(), H5F_SCOPE_GLOBAL) < 0 || !impl_->file.close())
     impl_->io_fail("cannot finish writing the file (disk full?)");
+  // The closed file is re-opened and validated as any input is (structure, dtypes, shapes,
+  // dimension names, attributes, provenance, solver groups), except that the value checks
+  // (finiteness, index ranges) use the ranges computed from the buffers as they were written:
+  // the values are not read back (H5Dwrite and the close have reported success).
   try {
-    validate_file(impl_->tmp_path, impl_->kind);
+    detail::ValueSource values;
+    values.known = &impl_->ranges;
+    detail::validate_file(impl_->tmp_path, impl_->kind, values);
   } catch (const Error& e) {
     throw Error(ExitCode::internal,
                 fmt::format("refusing to commit {}: the output does not match its schema: {}",
@@ -352,13 +366,17 @@ struct Reader::Impl {
   FileSummary summary;
   Provenance provenance;
   Handle file;
+  /// Uncompressed datasets read whole during validation, handed out (moved) by the first read<T>().
+  std::map<std::string, detail::Buffer> retained;
 };
 
 Reader::Reader(const std::filesystem::path& file, FileKind kind) : impl_(std::make_unique<Impl>()) {
   detail::silence_library_errors();
   impl_->path = file;
   impl_->kind = kind;
-  impl_->summary = validate_file(file, kind);
+  detail::ValueSource values;
+  values.retain = &impl_->retained;
+  impl_->summary = detail::validate_file(file, kind, values);
   impl_->file = Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) throw InputError(fmt::format("{}: cannot open the HDF5 file", file.string()));
   const hid_t root = impl_->file.get();
@@ -385,6 +403,14 @@ Array<T> Reader::read(const std::string& path) const {
   if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
+  if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
+    Array<T> out;
+    out.data = std::move(std::get<std::vector<T>>(kept->second));
+    impl_->retained.erase(kept);
+    for (const DatasetSummary& d : impl_->summary.datasets)
+      if (d.path == path) out.shape.assign(d.shape.begin(), d.shape.end());
+    return out;
+  }
   if (!has(path)) throw InputError(fmt::format("{}: dataset {} is missing", impl_->path.string(), path));
   Handle ds(H5Dopen2(impl_->file.get(), path.c_str(), H5P_DEFAULT), H5Dclose);
   Array<T> out;

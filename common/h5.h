@@ -3,7 +3,10 @@
 // it, so every file is checked against its layout in schemas/*.toml:
 //   - h5::Writer writes "<file>.tmp", validates it against the schema on commit(), fsyncs it and
 //     renames it into place; a writer destroyed without commit() removes its temporary file.
-//   - h5::Reader opens a file and validates it before handing out any data.
+//     The value checks (finite floats, index ranges) run on the caller's buffers as they are
+//     written; commit() re-opens the file for every other check without reading the values back.
+//   - h5::Reader opens a file and validates it, values included, before handing out any data; the
+//     uncompressed datasets it read to check them are kept and handed out by read<T>() once.
 #pragma once
 #include <cstdint>
 #include <filesystem>
@@ -58,7 +61,8 @@ class Writer {
   void write_attribute(const std::string& dataset, const std::string& name, const std::vector<double>& values);
   /// A solver summary as the group /solver/<name>.
   void write_solver(const SolverSummary& summary);
-  /// Closes the file, validates it against the schema, fsyncs and renames it into place.
+  /// Closes the file, validates it against the schema (the values by the ranges write() computed
+  /// from the buffers, everything else on the re-opened file), fsyncs and renames it into place.
   /// Throws IoError (disk) or Error(ExitCode::internal) (the module wrote something that does not
   /// match its schema: a bug); either way the final path is left untouched.
   void commit();
@@ -70,7 +74,10 @@ class Writer {
 
 class Reader {
  public:
-  /// Opens and validates `file` as a file of `kind`. Throws InputError.
+  /// Opens and validates `file` as a file of `kind`, reading every value once. Uncompressed
+  /// datasets (particles, meshes, trees) are kept in memory until read<T>() hands them out, so
+  /// they are not read twice; compressed images are scanned slab by slab and read again on
+  /// demand (memory stays bounded). Throws InputError.
   Reader(const std::filesystem::path& file, FileKind kind);
   ~Reader();
   Reader(Reader&&) noexcept;
@@ -80,7 +87,8 @@ class Reader {
   const Provenance& provenance() const;
   /// Whether an optional dataset is present.
   bool has(const std::string& path) const;
-  /// Reads a dataset; T must match its schema dtype.
+  /// Reads a dataset; T must match its schema dtype. The first read of an uncompressed dataset
+  /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>
   Array<T> read(const std::string& path) const;
   /// A float64 vector attribute of a dataset.

@@ -3,10 +3,17 @@
 #pragma once
 #include <hdf5.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
+#include <limits>
+#include <map>
 #include <optional>
 #include <string>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 #include "common/schema.h"
@@ -72,5 +79,58 @@ std::optional<std::pair<Dtype, std::size_t>> attribute_info(hid_t object, const 
 /// `visit(values, count)` per slab; keeps memory bounded for large images. Returns false on a
 /// read error (a corrupt file).
 bool for_each_block(hid_t dataset, const std::function<void(const double*, std::size_t)>& visit);
+
+/// What the value checks of validation need to know about a numeric dataset.
+struct ValueRange {
+  std::optional<double> min, max;  ///< over all values; empty for an empty dataset
+  bool finite = true;              ///< false if any value is NaN or ±inf (floats only)
+};
+
+/// The range of `n` values in their native type: one tight pass, no conversion per element.
+/// (When a value is not finite the dataset is refused, so min/max then need not exclude it.)
+template <class T>
+ValueRange value_range(const T* v, std::size_t n) {
+  ValueRange r;
+  if (n == 0) return r;
+  T lo = v[0], hi = v[0];
+  if constexpr (std::is_floating_point_v<T>) {
+    bool bad = false;
+    for (std::size_t i = 0; i < n; ++i) {
+      const T x = v[i];
+      bad |= !(std::abs(x) <= std::numeric_limits<T>::max());  // NaN or ±inf
+      lo = x < lo ? x : lo;
+      hi = x > hi ? x : hi;
+    }
+    r.finite = !bad;
+  } else {
+    for (std::size_t i = 0; i < n; ++i) {
+      lo = std::min(lo, v[i]);
+      hi = std::max(hi, v[i]);
+    }
+  }
+  r.min = static_cast<double>(lo);
+  r.max = static_cast<double>(hi);
+  return r;
+}
+/// Merges the range of one block of values into the range of the whole dataset.
+void merge(ValueRange& into, const ValueRange& block);
+
+/// A whole numeric dataset in its native type.
+using Buffer = std::variant<std::vector<double>, std::vector<float>, std::vector<std::int64_t>,
+                            std::vector<std::int32_t>, std::vector<std::uint32_t>, std::vector<std::uint16_t>,
+                            std::vector<std::uint8_t>>;
+
+/// How validate_file() obtains the values it checks (index ranges, finiteness, min/max).
+struct ValueSource {
+  /// Ranges already known, by dataset path: the writer computed them from its own buffers before
+  /// writing, so commit() checks them without reading the values back. Datasets not listed are read.
+  const std::map<std::string, ValueRange>* known = nullptr;
+  /// When set, every uncompressed numeric dataset is read whole (in its native type) and kept here
+  /// by path, so h5::Reader hands it out without reading it a second time. Compressed datasets
+  /// (the images) are scanned slab by slab and not kept: memory stays bounded.
+  std::map<std::string, Buffer>* retain = nullptr;
+};
+/// validate_file() with the values taken from `values` (same checks, same messages).
+FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind, const ValueSource& values);
 
 }  // namespace filogen::h5::detail

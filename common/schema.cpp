@@ -107,10 +107,26 @@ std::string dims_to_string(const std::vector<std::uint64_t>& dims) {
   return "[" + join(parts, ", ") + "]";
 }
 
+/// Calls `f(T{})` with the C++ type of a numeric dtype.
+template <class F>
+decltype(auto) with_native_type(Dtype d, F&& f) {
+  switch (d) {
+    case Dtype::float64: return f(double{});
+    case Dtype::float32: return f(float{});
+    case Dtype::int64: return f(std::int64_t{});
+    case Dtype::int32: return f(std::int32_t{});
+    case Dtype::uint32: return f(std::uint32_t{});
+    case Dtype::uint16: return f(std::uint16_t{});
+    case Dtype::uint8: return f(std::uint8_t{});
+    case Dtype::string: break;
+  }
+  throw std::logic_error("with_native_type(string)");
+}
+
 /// Validates everything about one file; `fail` prefixes messages with the file name.
 class Validator {
  public:
-  Validator(const std::filesystem::path& file) : file_(file) {}
+  Validator(const std::filesystem::path& file, const h5::detail::ValueSource& values) : file_(file), values_(values) {}
 
   [[noreturn]] void fail(const std::string& message) const {
     throw InputError(fmt::format("{}: {}", file_.string(), message));
@@ -210,24 +226,13 @@ class Validator {
   }
 
   void scan_values(hid_t ds, const DatasetSpec& spec, DatasetSummary& out) {
-    double lo = INFINITY, hi = -INFINITY;
-    bool finite = true;
-    const bool ok = h5::detail::for_each_block(ds, [&](const double* v, std::size_t n) {
-      for (std::size_t i = 0; i < n; ++i) {
-        if (!std::isfinite(v[i])) {
-          finite = false;
-          continue;
-        }
-        lo = std::min(lo, v[i]);
-        hi = std::max(hi, v[i]);
-      }
-    });
-    if (!ok) fail(fmt::format("dataset {} cannot be read: the file is truncated or corrupt", spec.path));
-    if (!finite) fail(fmt::format("dataset {} holds NaN or infinite values", spec.path));
-    if (lo <= hi) {
-      out.min = lo;
-      out.max = hi;
-    }
+    h5::detail::ValueRange r;
+    if (const h5::detail::ValueRange* known = known_range(spec.path)) r = *known;
+    else if (!read_range(ds, spec, r))
+      fail(fmt::format("dataset {} cannot be read: the file is truncated or corrupt", spec.path));
+    if (!r.finite) fail(fmt::format("dataset {} holds NaN or infinite values", spec.path));
+    out.min = r.min;
+    out.max = r.max;
     if (!spec.index_into.empty() && out.min && is_integer_dtype(spec.dtype)) {
       const auto bound = dims_.find(spec.index_into);
       if (*out.min < static_cast<double>(spec.index_min))
@@ -237,6 +242,50 @@ class Validator {
         fail(fmt::format("dataset {} holds index {} but {} = {} (allowed [{}, {}))", spec.path, *out.max,
                          spec.index_into, bound->second, spec.index_min, bound->second));
     }
+  }
+
+  /// The range the caller already knows for `path` (see ValueSource::known), if any.
+  const h5::detail::ValueRange* known_range(const std::string& path) const {
+    if (!values_.known) return nullptr;
+    const auto it = values_.known->find(path);
+    return it == values_.known->end() ? nullptr : &it->second;
+  }
+
+  /// Reads the values of `ds` in its native type and computes their range: whole (and kept in
+  /// values_.retain) for an uncompressed dataset when the caller keeps them, else in slabs of
+  /// about 4 MiB along the first dimension. False on a read error (a corrupt file).
+  bool read_range(hid_t ds, const DatasetSpec& spec, h5::detail::ValueRange& r) {
+    return with_native_type(spec.dtype, [&](auto tag) {
+      using T = decltype(tag);
+      const hid_t mem = h5::detail::native_type(spec.dtype);
+      const std::vector<hsize_t> dims = h5::detail::dims_of(ds);
+      hsize_t count = 1;
+      for (hsize_t d : dims) count *= d;
+      if (count == 0) return true;
+      if ((values_.retain && !spec.compress) || dims.empty()) {
+        std::vector<T> all(count);
+        if (H5Dread(ds, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, all.data()) < 0) return false;
+        r = h5::detail::value_range(all.data(), all.size());
+        if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
+        return true;
+      }
+      const hsize_t row = count / dims[0];
+      const hsize_t rows_per_block = std::max<hsize_t>(1, ((hsize_t(4) << 20) / sizeof(T)) / row);
+      Handle file_space(H5Dget_space(ds), H5Sclose);
+      std::vector<T> buffer;
+      for (hsize_t start = 0; start < dims[0]; start += rows_per_block) {
+        std::vector<hsize_t> offset(dims.size(), 0), block = dims;
+        offset[0] = start;
+        block[0] = std::min(rows_per_block, dims[0] - start);
+        if (H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, offset.data(), nullptr, block.data(), nullptr) < 0)
+          return false;
+        Handle mem_space(H5Screate_simple(static_cast<int>(block.size()), block.data(), nullptr), H5Sclose);
+        buffer.resize(block[0] * row);
+        if (H5Dread(ds, mem, mem_space.get(), file_space.get(), H5P_DEFAULT, buffer.data()) < 0) return false;
+        h5::detail::merge(r, h5::detail::value_range(buffer.data(), buffer.size()));
+      }
+      return true;
+    });
   }
 
   void check_solvers(hid_t root, FileSummary& summary) {
@@ -267,6 +316,7 @@ class Validator {
   }
 
   std::filesystem::path file_;
+  h5::detail::ValueSource values_;
   std::map<std::string, std::int64_t> dims_;
   std::map<std::string, std::string> dim_origin_;
 };
@@ -343,8 +393,21 @@ std::string FileSummary::to_text(const std::filesystem::path& file) const {
 }
 
 FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind) {
-  h5::detail::silence_library_errors();
-  return Validator(file).run(kind);
+  return h5::detail::validate_file(file, kind, {});
 }
+
+namespace h5::detail {
+void merge(ValueRange& into, const ValueRange& block) {
+  into.finite = into.finite && block.finite;
+  if (!block.min) return;
+  into.min = into.min ? std::min(*into.min, *block.min) : *block.min;
+  into.max = into.max ? std::max(*into.max, *block.max) : *block.max;
+}
+
+FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind, const ValueSource& values) {
+  silence_library_errors();
+  return Validator(file, values).run(kind);
+}
+}  // namespace h5::detail
 
 }  // namespace filogen
