@@ -880,3 +880,178 @@ TEST(H5Writer, SameContentsGiveByteIdenticalFiles) {
     EXPECT_EQ(sha256_file(fa), sha256_file(fb)) << to_string(kind);
   }
 }
+
+// ---- value checks without reading back (commit) and with data kept (Reader) -----------------
+
+namespace {
+/// The message of the Error a commit() refuses with, after write_layout with `replace` written
+/// instead of the layout's contents for one dataset; checks nothing is left behind.
+template <class T>
+std::string commit_error(FileKind kind, const std::string& path, const std::vector<T>& replace) {
+  TempDir dir;
+  const fs::path file = dir.path() / schema(kind).file_name;
+  std::string message;
+  {
+    h5::Writer w(file, kind, test_provenance());
+    write_layout(w, kind, kDim, false, /*skip=*/path);
+    w.write<T>(path, replace, shape_of(*schema(kind).find(path), kDim));
+    for (const AttributeSpec& a : schema(kind).find(path)->attributes) w.write_attribute(path, a.name, attribute_contents(a));
+    try {
+      w.commit();
+      ADD_FAILURE() << "commit accepted " << path;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ExitCode::internal);
+      EXPECT_CONTAINS(e.what(), "refusing to commit " + file.string() + ": the output does not match its schema");
+      message = e.what();
+    }
+    EXPECT_FALSE(fs::exists(file));
+  }
+  EXPECT_TRUE(fs::is_empty(dir.path()));
+  return message;
+}
+
+/// The InputError message of opening `file` with h5::Reader (the path that keeps the data).
+std::string reader_error(const fs::path& file, FileKind kind) {
+  try {
+    h5::Reader r(file, kind);
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), file.string());
+    return e.what();
+  }
+  ADD_FAILURE() << "h5::Reader accepted " << file;
+  return {};
+}
+}  // namespace
+
+TEST(H5Writer, CommitRefusesNonFiniteValuesOfItsOwnOutput) {
+  std::vector<double> v(kDim * 3, 1.0);
+  v[4] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_CONTAINS(commit_error(FileKind::deformation, "/cell/vertices", v), "dataset /cell/vertices holds NaN or infinite values");
+  std::vector<float> p(kDim * 3, 1.0f);
+  p[5] = -std::numeric_limits<float>::infinity();
+  EXPECT_CONTAINS(commit_error(FileKind::texture, "/particles/body/position", p),
+                  "dataset /particles/body/position holds NaN or infinite values");
+}
+
+TEST(H5Writer, CommitRefusesIndicesOutOfRangeInItsOwnOutput) {
+  std::vector<std::int32_t> tets(kDim * 4, 0);
+  tets[5] = static_cast<std::int32_t>(kDim);
+  const std::string m = commit_error(FileKind::deformation, "/cell/tetrahedra", tets);
+  EXPECT_CONTAINS(m, "dataset /cell/tetrahedra holds index 2 but n_vertices = 2");
+  EXPECT_CONTAINS(m, "allowed [0, 2)");
+  EXPECT_CONTAINS(commit_error(FileKind::geometry, "/filopodia/nodes/parent", std::vector<std::int32_t>{-2, 0}),
+                  "dataset /filopodia/nodes/parent holds index -2 below the allowed minimum -1");
+}
+
+TEST(H5Writer, CommitRefusesAShapeThatDisagreesWithAnEarlierDataset) {
+  // Structure is still checked on the re-opened file: n_vertices 3 here, 2 in /cell/vertices.
+  TempDir dir;
+  const fs::path file = dir.path() / "deformation.h5";
+  h5::Writer w(file, FileKind::deformation, test_provenance());
+  write_layout(w, FileKind::deformation, kDim, false, /*skip=*/"/cell/velocities");
+  w.write<double>("/cell/velocities", std::vector<double>(9, 0.0), {3, 3});
+  try {
+    w.commit();
+    FAIL() << "commit accepted inconsistent n_vertices";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::internal);
+    EXPECT_CONTAINS(e.what(), "dataset /cell/velocities has n_vertices = 3 along axis 0");
+  }
+  EXPECT_FALSE(fs::exists(file));
+}
+
+TEST(H5Reader, RefusesBadValuesWithTheMessagesOfValidate) {
+  // The Reader reads uncompressed datasets whole (and keeps them): same checks, same messages.
+  TempDir dir;
+  const fs::path d = make_valid_file(dir.path(), FileKind::deformation);
+  std::vector<std::int32_t> tets(kDim * 4, 0);
+  tets[5] = static_cast<std::int32_t>(kDim);
+  RawFile::open(d).overwrite<std::int32_t>("/cell/tetrahedra", tets);
+  EXPECT_EQ(reader_error(d, FileKind::deformation), input_error(d, FileKind::deformation));
+  EXPECT_CONTAINS(reader_error(d, FileKind::deformation), "dataset /cell/tetrahedra holds index 2 but n_vertices = 2");
+
+  const fs::path t = make_valid_file(dir.path(), FileKind::texture);
+  std::vector<float> v(kDim * 4, 0.25f);
+  v[7] = std::numeric_limits<float>::quiet_NaN();
+  RawFile::open(t).overwrite<float>("/particles/body/barycentric", v);
+  EXPECT_EQ(reader_error(t, FileKind::texture), input_error(t, FileKind::texture));
+  EXPECT_CONTAINS(reader_error(t, FileKind::texture), "dataset /particles/body/barycentric holds NaN or infinite values");
+}
+
+TEST(H5Reader, TruncatedTextureFileIsRefused) {
+  TempDir dir;
+  const fs::path file = make_valid_file(dir.path(), FileKind::texture, 3, /*dim=*/40);
+  fs::resize_file(file, fs::file_size(file) * 9 / 10);
+  const std::string m = reader_error(file, FileKind::texture);
+  EXPECT_TRUE(m.find("truncated") != std::string::npos || m.find("corrupt") != std::string::npos) << m;
+}
+
+TEST(H5Reader, CorruptImageChunkIsRefused) {
+  // Damaged deflate data inside a chunk of a compressed image: the slab-wise scan reports it.
+  TempDir dir;
+  const fs::path file = dir.path() / "image.h5";
+  constexpr std::size_t nz = 4, ny = 64, nx = 64;
+  std::vector<std::uint16_t> image(nz * ny * nx);
+  for (std::size_t i = 0; i < image.size(); ++i) image[i] = static_cast<std::uint16_t>((i * 7919) % 4099);
+  {
+    h5::Writer w(file, FileKind::image, test_provenance());
+    w.write<std::uint16_t>("/image", image, {nz, ny, nx});
+    w.write_attribute("/image", "voxel_size_um", {1.0, 0.126, 0.126});
+    w.write_attribute("/image", "origin_um", {0.0, 0.0, 0.0});
+    w.commit();
+  }
+  haddr_t address = 0;
+  hsize_t size = 0;
+  {
+    RawFile f = RawFile::open(file);
+    const hid_t ds = H5Dopen2(f.id(), "/image", H5P_DEFAULT);
+    const hsize_t offset[3] = {2, 0, 0};
+    unsigned mask = 0;
+    ASSERT_GE(H5Dget_chunk_info_by_coord(ds, offset, &mask, &address, &size), 0);
+    H5Dclose(ds);
+  }
+  ASSERT_GT(size, 64u);
+  {
+    std::fstream out(file, std::ios::in | std::ios::out | std::ios::binary);
+    out.seekp(static_cast<std::streamoff>(address + size / 2));
+    const std::string garbage(32, '\xA5');
+    out.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  EXPECT_CONTAINS(input_error(file, FileKind::image), "dataset /image cannot be read: the file is truncated or corrupt");
+  EXPECT_CONTAINS(reader_error(file, FileKind::image), "dataset /image cannot be read");
+}
+
+TEST(H5Reader, KeptDatasetsReadTheSameOnceAndAgain) {
+  TempDir dir;
+  const fs::path file = make_valid_file(dir.path(), FileKind::texture);
+  h5::Reader r(file, FileKind::texture);
+  const DatasetSpec& pos = *schema(FileKind::texture).find("/particles/body/position");
+  for (int i = 0; i < 2; ++i) {  // first from what validation kept, then from the file
+    const auto a = r.read<float>(pos.path);
+    EXPECT_EQ(a.shape, shape_of(pos, kDim));
+    EXPECT_EQ(a.data, contents<float>(pos, kDim));
+  }
+  const DatasetSpec& phantom = *schema(FileKind::texture).find("/phantom");
+  EXPECT_EQ(r.read<std::uint32_t>(phantom.path).data, contents<std::uint32_t>(phantom, kDim));
+}
+
+TEST(Validate, RangeOfALargeImageSpansItsSlabs) {
+  // More than one 4 MiB slab: the minimum sits in the first slice, the maximum in the last.
+  TempDir dir;
+  const fs::path file = dir.path() / "image.h5";
+  constexpr std::size_t nz = 40, ny = 256, nx = 256;
+  std::vector<std::uint16_t> image(nz * ny * nx, 7);
+  image[3] = 2;
+  image[image.size() - 2] = 60000;
+  {
+    h5::Writer w(file, FileKind::image, test_provenance());
+    w.write<std::uint16_t>("/image", image, {nz, ny, nx});
+    w.write_attribute("/image", "voxel_size_um", {1.0, 0.126, 0.126});
+    w.write_attribute("/image", "origin_um", {0.0, 0.0, 0.0});
+    w.commit();
+  }
+  const FileSummary s = validate_file(file, FileKind::image);
+  ASSERT_EQ(s.datasets.size(), 1u);
+  EXPECT_EQ(*s.datasets[0].min, 2.0);
+  EXPECT_EQ(*s.datasets[0].max, 60000.0);
+}
