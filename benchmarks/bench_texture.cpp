@@ -209,7 +209,7 @@ int main(int argc, char** argv) {
       write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
       const double write = now_s() - t0;
       t0 = now_s();
-      validate_file(tmp / "texture.h5", FileKind::texture);  // what commit() and Reader do once each
+      validate_file(tmp / "texture.h5", FileKind::texture);  // a full validation, values scanned in slabs
       const double validate = now_s() - t0;
       t0 = now_s();
       {
@@ -225,7 +225,7 @@ int main(int argc, char** argv) {
       totals.push_back(compute + write + read);
       computes.push_back(compute);
       fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
-                 "write {:.3f} s, read back {:.3f} s (one schema validation of the file: {:.3f} s); {} filopodium "
+                 "write {:.3f} s, read back {:.3f} s (validate_file alone: {:.3f} s); {} filopodium "
                  "particles, {} clipped, {} inverted tetrahedra\n",
                  s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
                  frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles,
@@ -239,8 +239,9 @@ int main(int argc, char** argv) {
     const auto file_bytes = std::filesystem::file_size(tmp / "texture.h5");
     const double nb = static_cast<double>(frame.body.size()), nf = static_cast<double>(frame.filopodium_labels.size());
     fmt::print("  per step: compute {:.3f} s + write {:.3f} s + read {:.3f} s = {:.3f} s; paper Table II {} s -> "
-               "{:.0f}× faster (compute alone {:.0f}×); the write and the read each include one full schema "
-               "validation of the file ({:.3f} s, common/h5)\n",
+               "{:.0f}× faster (compute alone {:.0f}×); the write includes commit()'s schema check (structure on the "
+               "re-opened file, values from the written buffers), the read one full validation that reads every value "
+               "once and keeps the particles for read<T>() (validate_file alone {:.3f} s, common/h5)\n",
                sum_compute / steps, sum_write / steps, sum_read / steps, per_step, preset.paper_s,
                preset.paper_s / per_step, preset.paper_s * steps / sum_compute, sum_validate / steps);
     fmt::print("  median step: {:.3f} s in all ({:.0f}× faster than Table II), compute {:.3f} s ({:.0f}×)\n",

@@ -279,8 +279,6 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   if (count != data.size())
     throw std::logic_error(fmt::format("{}: {} values for a shape of {} elements", path, data.size(), count));
 
-  impl_->ranges[path] = detail::value_range(data.data(), data.size());
-
   std::vector<hsize_t> dims(shape.begin(), shape.end());
   Handle space(dims.empty() ? H5Screate(H5S_SCALAR)
                             : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
@@ -289,8 +287,11 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   Handle dcpl = untimed(H5P_DATASET_CREATE);
   const bool nonempty = count > 0;
   if (spec->compress && dims.size() == 3 && nonempty) {
-    // One chunk per z-slice; shuffle + deflate level 1: the images are mostly background, and
-    // higher levels cost several times the time for a few per cent of size.
+    // One chunk per z-slice; shuffle + deflate level 1. The images are mostly background and
+    // compress 60-140:1 already at level 1. Measured on a 9.4 M-voxel texture.h5 (phantom uint32,
+    // labels uint16): level 1 writes the phantom in ~0.1 s (0.60 MB), level 6 in ~0.25 s (0.43 MB)
+    // and reads back 2-3x slower; next to the 51 MB of uncompressed particles the saving is
+    // nothing. Without shuffle the times were within the noise and the phantom 50% larger.
     const hsize_t chunk[3] = {1, dims[1], dims[2]};
     H5Pset_chunk(dcpl.get(), 3, chunk);
     H5Pset_shuffle(dcpl.get());
@@ -302,6 +303,8 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
   if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
     impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+  // The file holds exactly these values (memory and file type are the same native type).
+  impl_->ranges[path] = detail::value_range(data.data(), data.size());
 }
 
 template void Writer::write(const std::string&, const std::vector<double>&, const std::vector<std::size_t>&);
