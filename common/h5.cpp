@@ -435,6 +435,8 @@ template Array<std::uint32_t> Reader::read(const std::string&) const;
 template Array<std::uint16_t> Reader::read(const std::string&) const;
 template Array<std::uint8_t> Reader::read(const std::string&) const;
 
+void Reader::release_kept() const { impl_->retained.clear(); }
+
 std::vector<double> Reader::attribute(const std::string& dataset, const std::string& name) const {
   Handle ds(H5Oopen(impl_->file.get(), dataset.c_str(), H5P_DEFAULT), H5Oclose);
   auto v = ds.valid() ? detail::double_attribute(ds.get(), name.c_str()) : std::nullopt;

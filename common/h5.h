@@ -91,6 +91,10 @@ class Reader {
   /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>
   Array<T> read(const std::string& path) const;
+  /// Frees the datasets validation kept that read<T>() has not handed out yet (a later read of
+  /// one reads the file). For a caller that reads only some of them, e.g. the microscope, which
+  /// reads /phantom from a texture.h5 that also holds 51 MB of particles.
+  void release_kept() const;
   /// A float64 vector attribute of a dataset.
   std::vector<double> attribute(const std::string& dataset, const std::string& name) const;
 

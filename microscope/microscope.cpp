@@ -47,7 +47,9 @@ void run(const ModuleInvocation& inv) {
   const Params& p = inv.params;
   const int threads = default_threads();
   const auto t0 = std::chrono::steady_clock::now();
-  const Volume phantom = read_phantom(inv.open("texture"));
+  const h5::Reader& texture = inv.open("texture");
+  const Volume phantom = read_phantom(texture);
+  texture.release_kept();  // the particles validation read are not needed here
 
   const Optics optics = Optics::from(p.microscope);
   const Psf psf = compute_psf(optics, phantom.voxel_size_um);

@@ -1055,3 +1055,14 @@ TEST(Validate, RangeOfALargeImageSpansItsSlabs) {
   EXPECT_EQ(*s.datasets[0].min, 2.0);
   EXPECT_EQ(*s.datasets[0].max, 60000.0);
 }
+
+TEST(H5Reader, ReleasedDatasetsAreReadFromTheFile) {
+  TempDir dir;
+  const fs::path file = make_valid_file(dir.path(), FileKind::deformation);
+  h5::Reader r(file, FileKind::deformation);
+  r.release_kept();
+  const DatasetSpec& v = *schema(FileKind::deformation).find("/cell/vertices");
+  const auto a = r.read<double>(v.path);
+  EXPECT_EQ(a.shape, shape_of(v, kDim));
+  EXPECT_EQ(a.data, contents<double>(v, kDim));
+}
