@@ -222,14 +222,6 @@ void write_output(const ModuleInvocation& inv, const Output& o) {
   w.commit();
 }
 
-BodyMaterial body_material(const DeformationParams& d) {
-  BodyMaterial m;
-  m.young_modulus_pn_per_um2 = d.young_modulus_cell_pn_per_um2();
-  m.poisson = d.poisson_cell;
-  m.density = d.density_pn_s2_per_um4();
-  return m;
-}
-
 BeamModelSettings beam_settings(const Params& p) {
   BeamModelSettings s;
   s.material.young_modulus_pn_per_um2 = p.deformation.young_modulus_filopodium_pn_per_um2();
@@ -241,6 +233,14 @@ BeamModelSettings beam_settings(const Params& p) {
 }
 
 }  // namespace
+
+BodyMaterial body_material(const DeformationParams& d) {
+  BodyMaterial m;
+  m.young_modulus_pn_per_um2 = d.young_modulus_cell_pn_per_um2();
+  m.poisson = d.poisson_cell;
+  m.density = d.density_pn_s2_per_um4();
+  return m;
+}
 
 StepSettings step_settings(const Params& p) {
   StepSettings s;
@@ -298,51 +298,79 @@ StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::
   return result;
 }
 
-void run(const ModuleInvocation& inv) {
-  const Params& p = inv.params;
-  const auto t0 = std::chrono::steady_clock::now();
+StepProblem load_step_problem(const Params& p, const h5::Reader& geometry, const h5::Reader* previous_file,
+                              std::int64_t step) {
+  const bool init = previous_file == nullptr;
   const auto seed = static_cast<std::uint64_t>(p.run.seed);
-  if (p.deformation.internal_step_s > p.run.delta_t_s)
-    throw UsageError(fmt::format("[deformation] internal_step_s = {} must not exceed [run] delta_t_s = {}",
-                                 p.deformation.internal_step_s, p.run.delta_t_s));
-  const h5::Reader& geometry = inv.open("geometry");
   CellInput cell;
   RestFrames rest;
   std::unordered_map<std::int64_t, NodeState> previous;
-  if (inv.init) {
+  if (init) {
     if (!geometry.has("/cell/vertices"))
       throw InputError("geometry.h5 of step 0 has no /cell/vertices: the body mesh is written by filogen-geometry --init");
     cell = read_cell(geometry, false);
   } else {
-    const h5::Reader& prev = inv.open("deformation");
-    cell = read_cell(prev, true);
-    previous = read_node_states(prev);
-    rest = read_rest_frames(prev);
+    cell = read_cell(*previous_file, true);
+    previous = read_node_states(*previous_file);
+    rest = read_rest_frames(*previous_file);
   }
-  const TetBody body = [&] {
+  StepProblem problem([&] {
     try {
       return TetBody(cell.rest, cell.tetrahedra, body_material(p.deformation));
     } catch (const Error&) {
-      rethrow_with_context(inv.init ? "geometry.h5 /cell" : "deformation.h5 /cell");
+      rethrow_with_context(init ? "geometry.h5 /cell" : "deformation.h5 /cell");
     }
-  }();
+  }());
+  const TetBody& body = problem.body;
+  problem.x0 = std::move(cell.x);
+  problem.v0 = std::move(cell.v);
   const auto filopodia_nodes = read_filopodia(geometry);
   check_bases(filopodia_nodes, body);
   const BeamModelSettings bs = beam_settings(p);
-  Output out;
-  out.body = &body;
   for (const auto& f : filopodia_nodes) {
     try {
-      out.models.push_back(build_beam_model(f, previous, rest, body, cell.x, bs));
+      problem.models.push_back(build_beam_model(f, previous, rest, body, problem.x0, bs));
     } catch (const Error&) {
       rethrow_with_context("geometry.h5 filopodium " + std::to_string(f.filopodium));
     }
   }
+  problem.rest = std::move(rest);
+  for (const auto& m : problem.models)
+    if (m.has_beam) {
+      problem.beam_of_model.push_back(problem.beams.size());
+      problem.beams.push_back(m.body);
+    } else {
+      problem.beam_of_model.push_back(SIZE_MAX);
+    }
+  problem.settings = step_settings(p);
+  if (!init) {
+    const Trajectory trajectory(p.motion, seed, p.run.delta_t_s, static_cast<double>(step) * p.run.delta_t_s);
+    StepLoads& loads = problem.loads;
+    loads.start_displacement = trajectory.displacement_at(static_cast<double>(step - 1) * p.run.delta_t_s);
+    loads.end_displacement = trajectory.displacement_at(static_cast<double>(step) * p.run.delta_t_s);
+    loads.rotation = step_rotation(p.motion.rotation_rad, seed, step);
+    loads.pressure = draw_pressure_field(body, body_surface(body), p.deformation.cell_pressure_pn_per_um2(), seed, step);
+  }
+  return problem;
+}
+
+void run(const ModuleInvocation& inv) {
+  const Params& p = inv.params;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (p.deformation.internal_step_s > p.run.delta_t_s)
+    throw UsageError(fmt::format("[deformation] internal_step_s = {} must not exceed [run] delta_t_s = {}",
+                                 p.deformation.internal_step_s, p.run.delta_t_s));
+  StepProblem problem =
+      load_step_problem(p, inv.open("geometry"), inv.init ? nullptr : &inv.open("deformation"), inv.step);
+  const TetBody& body = problem.body;
+  Output out;
+  out.body = &body;
+  out.models = std::move(problem.models);
   if (inv.init) {
-    out.x = cell.x;
-    out.v = cell.v;
+    out.x = problem.x0;
+    out.v = problem.v0;
     for (const auto& m : out.models) out.bodies.push_back(m.body);
-    out.rest = rest;
+    out.rest = problem.rest;
     SolverSummary s;
     s.name = "deformation";
     s.status = SolverSummary::Status::not_run;
@@ -352,25 +380,11 @@ void run(const ModuleInvocation& inv) {
     return;
   }
   // ---- simulate ΔT --------------------------------------------------------------------------
-  const StepSettings settings = step_settings(p);
-  std::vector<FilopodiumBody> beams;
-  std::vector<std::size_t> beam_of_model;
-  for (std::size_t k = 0; k < out.models.size(); ++k)
-    if (out.models[k].has_beam) {
-      beam_of_model.push_back(beams.size());
-      beams.push_back(out.models[k].body);
-    } else {
-      beam_of_model.push_back(SIZE_MAX);
-    }
-  const Trajectory trajectory(p.motion, seed, p.run.delta_t_s, static_cast<double>(inv.step) * p.run.delta_t_s);
-  StepLoads loads;
-  loads.start_displacement = trajectory.displacement_at(static_cast<double>(inv.step - 1) * p.run.delta_t_s);
-  loads.end_displacement = trajectory.displacement_at(static_cast<double>(inv.step) * p.run.delta_t_s);
-  loads.rotation = step_rotation(p.motion.rotation_rad, seed, inv.step);
-  loads.pressure = draw_pressure_field(body, body_surface(body), p.deformation.cell_pressure_pn_per_um2(), seed, inv.step);
+  const StepSettings& settings = problem.settings;
+  const auto& beam_of_model = problem.beam_of_model;
   const StepResult r = [&] {
     try {
-      return advance(body, cell.x, cell.v, std::move(beams), loads, settings);
+      return advance(body, problem.x0, problem.v0, std::move(problem.beams), problem.loads, settings);
     } catch (const Error&) {
       rethrow_with_context(fmt::format("step {}", inv.step));
     }
@@ -379,7 +393,7 @@ void run(const ModuleInvocation& inv) {
   out.v = r.v;
   for (std::size_t k = 0; k < out.models.size(); ++k)
     out.bodies.push_back(beam_of_model[k] == SIZE_MAX ? out.models[k].body : r.filopodia[beam_of_model[k]]);
-  out.rest = rest;
+  out.rest = problem.rest;
   SolverSummary gs;
   gs.name = "gauss_seidel";
   const IntegrationReport& ir = r.report;

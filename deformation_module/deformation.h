@@ -3,10 +3,13 @@
 // coupling, cell motion.
 #pragma once
 #include <Eigen/Core>
+#include <utility>
 #include <vector>
 
+#include "common/h5.h"
 #include "common/module_contract.h"
 #include "deformation_module/coupled_system.h"
+#include "deformation_module/filopodium_model.h"
 #include "deformation_module/loads.h"
 
 namespace filogen::deformation {
@@ -31,6 +34,8 @@ struct StepSettings {
   CouplingSettings coupling;
 };
 StepSettings step_settings(const Params& p);
+/// The body material of [deformation] (E_c, ν_c, density).
+BodyMaterial body_material(const DeformationParams& d);
 
 struct StepResult {
   Eigen::VectorXd x, v;
@@ -44,6 +49,27 @@ struct StepResult {
 /// from benchmarks and tests) with CoupledSystem::integrate.
 StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::VectorXd& v0,
                    std::vector<FilopodiumBody> filopodia, const StepLoads& loads, const StepSettings& settings);
+
+/// Everything one global step works on, read from the module's input files as run() does (also
+/// for benchmarks and tests that re-simulate a step with other settings).
+struct StepProblem {
+  explicit StepProblem(TetBody b) : body(std::move(b)) {}
+  TetBody body;
+  Eigen::VectorXd x0, v0;              ///< body state at the start of the step (3n)
+  std::vector<BeamModel> models;       ///< one per filopodium of geometry.h5, file order
+  RestFrames rest;                     ///< persistent rest frames (with those added by the models)
+  std::vector<FilopodiumBody> beams;   ///< the models that have a beam, in model order
+  std::vector<std::size_t> beam_of_model;  ///< per model: its index in `beams`, or SIZE_MAX
+  StepLoads loads;                     ///< unset for the initial step
+  StepSettings settings;
+};
+
+/// Reads the step's problem: the body and filopodia of `geometry` (this step's geometry.h5) and,
+/// for a step > 0, the body state, node states and rest frames of `previous` (the previous step's
+/// deformation.h5) and the step's loads and settings from `p`. For the initial step `previous`
+/// is null and the body is the rest mesh of geometry.h5. Throws InputError (with context).
+StepProblem load_step_problem(const Params& p, const h5::Reader& geometry, const h5::Reader* previous,
+                              std::int64_t step);
 
 /// Produces the step's deformation output from a validated invocation (common/module_contract.h).
 void run(const ModuleInvocation& invocation);
