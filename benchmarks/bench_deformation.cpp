@@ -15,10 +15,12 @@
 // * body mesh size: the preset's star body (same shape stream as geometry --init) meshed at
 //   several sizes, body only, with step 1's loads (pressure field — a function of the rest
 //   position — and handle motion) at the preset's h; displacement compared at fixed material
-//   points (vertices and tetrahedron centroids of the coarsest mesh inside every mesh, located by barycentric coordinates
-//   in each rest mesh) against a 0.6 µm mesh, in total and with the rigid motion removed.
+//   points (vertices and tetrahedron centroids of the coarsest mesh inside every mesh, located
+//   by barycentric coordinates in each rest mesh) against a 0.6 µm mesh, in total and with the
+//   rigid motion removed.
 // --quick: fewer rows and coarser references (a smoke run, not for the docs).
 #include <fmt/format.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -50,6 +52,22 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+/// CPU time of the process so far, all threads, user + system [s] (less sensitive than wall time
+/// to other programs sharing the cores).
+double process_cpu_s() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+std::string load_average() {
+  std::ifstream f("/proc/loadavg");
+  std::string one, five, fifteen;
+  f >> one >> five >> fifteen;
+  return f ? one + " " + five + " " + fifteen : "unknown";
+}
 
 struct Pipeline {
   fs::path dir, params;
@@ -153,7 +171,7 @@ Stats vertex_stats(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
 }
 
 struct Run {
-  double wall_s = 0.0;
+  double wall_s = 0.0, cpu_s = 0.0;
   StepResult result;
   std::vector<Eigen::Vector3d> nodes;
 };
@@ -161,8 +179,10 @@ struct Run {
 Run simulate(const StepProblem& problem, const StepSettings& settings) {
   Run r;
   const auto t0 = Clock::now();
+  const double c0 = process_cpu_s();
   r.result = advance(problem.body, problem.x0, problem.v0, problem.beams, problem.loads, settings);
   r.wall_s = seconds_since(t0);
+  r.cpu_s = process_cpu_s() - c0;
   r.nodes = tree_positions(problem, r.result.filopodia, r.result.x);
   return r;
 }
@@ -185,18 +205,28 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
               problem.body.vertex_count());
   std::printf("  motion over the step (reference): tips max |dx| %.3f um; body vertices RMS |dx| %.3f um, max %.3f um\n",
               tip_max, body_motion.rms, body_motion.max);
-  std::printf("  %7s  %-17s  %8s  %6s  %6s  %11s  %11s  %11s  %11s  %8s\n", "h [s]", "factorization", "wall [s]",
-              "steps", "redone", "node max um", "node RMS um", "body RMS um", "body max um", "inverted");
+  std::printf("  %7s  %-17s  %8s  %7s  %6s  %6s  %11s  %11s  %11s  %11s  %8s\n", "h [s]", "factorization",
+              "wall [s]", "cpu [s]", "steps", "redone", "node max um", "node RMS um", "body RMS um", "body max um",
+              "inverted");
+  std::optional<Run> preset_run;
   for (double h : steps_s)
     for (bool reuse : {true, false}) {
-      const Run r = simulate(problem, with_step(base, h, reuse));
+      Run r = simulate(problem, with_step(base, h, reuse));
       const Stats node = point_stats(r.nodes, ref.nodes);
       const Stats body = vertex_stats(r.result.x, ref.result.x);
-      std::printf("  %7g  %-17s  %8.3f  %6lld  %6lld  %11.2e  %11.2e  %11.2e  %11.2e  %8d\n", h, factorization_name(reuse),
-                  r.wall_s, static_cast<long long>(r.result.report.steps),
+      std::printf("  %7g  %-17s  %8.3f  %7.3f  %6lld  %6lld  %11.2e  %11.2e  %11.2e  %11.2e  %8d\n", h,
+                  factorization_name(reuse), r.wall_s, r.cpu_s, static_cast<long long>(r.result.report.steps),
                   static_cast<long long>(r.result.report.rejected_steps), node.max, node.rms, body.rms, body.max,
                   r.result.inverted);
+      if (std::abs(h - base.coupling.step_s) < 1e-12 && reuse == base.coupling.reuse_body_factorization)
+        preset_run = std::move(r);
     }
+  if (preset_run) {
+    const PhaseTimes& t = preset_run->result.report.times;
+    std::printf("  wall time by phase at the preset setting: body assembly %.3f s, body factorization %.3f s, "
+                "filopodia %.3f s, coupling %.3f s, update %.3f s\n",
+                t.body_assembly, t.body_factorization, t.trees, t.coupling, t.update);
+  }
 }
 
 // ---- body mesh size -------------------------------------------------------------------------
@@ -268,7 +298,7 @@ class TetLocator {
 };
 
 struct MeshRun {
-  double mesh_size_um = 0.0, mesh_s = 0.0, wall_s = 0.0;
+  double mesh_size_um = 0.0, mesh_s = 0.0, wall_s = 0.0, cpu_s = 0.0;
   geometry::MeshQuality quality;
   std::optional<TetBody> body;
   StepResult result;
@@ -323,8 +353,10 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
     m.body.emplace(mesh.vertices, mesh.tetrahedra, body_material(p.deformation));
     const Eigen::VectorXd x0 = m.body->rest_positions();
     t0 = Clock::now();
+    const double c0 = process_cpu_s();
     m.result = advance(*m.body, x0, Eigen::VectorXd::Zero(x0.size()), {}, problem.loads, settings);
     m.wall_s = seconds_since(t0);
+    m.cpu_s = process_cpu_s() - c0;
     runs.push_back(std::move(m));
   }
   // Sample points: vertices and tetrahedron centroids of the coarsest mesh inside every rest mesh.
@@ -354,15 +386,16 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
               "%s; reference RMS displacement %.3f um, RMS deformation %.4f um\n",
               reference_um, X.size(), runs.front().mesh_size_um, settings.coupling.step_s,
               factorization_name(settings.coupling.reuse_body_factorization), u_rms, d_rms);
-  std::printf("  %9s  %8s  %8s  %8s  %8s  %6s  %20s  %20s  %8s\n", "size [um]", "vertices", "tets", "mesh [s]",
-              "DM [s]", "steps", "displ. RMS/max um", "deform. RMS/max um", "rel. def");
+  std::printf("  %9s  %8s  %8s  %8s  %8s  %8s  %6s  %21s  %21s  %8s\n", "size [um]", "vertices", "tets",
+              "mesh [s]", "wall [s]", "cpu [s]", "steps", "displ. RMS/max um", "deform. RMS/max um", "rel. def");
   for (const auto& m : runs) {
     sample(m, X, y, d);
     const Stats u = point_stats(y, y_ref), e = point_stats(d, d_ref);
     const bool is_ref = &m == &runs.back();
-    std::printf("  %9.2g  %8lld  %8lld  %8.2f  %8.2f  %6lld  %9.2e/%-10.2e  %9.2e/%-10.2e  %8s\n", m.mesh_size_um,
-                static_cast<long long>(m.quality.vertex_count), static_cast<long long>(m.quality.tetrahedron_count),
-                m.mesh_s, m.wall_s, static_cast<long long>(m.result.report.steps), u.rms, u.max, e.rms, e.max,
+    std::printf("  %9.2g  %8lld  %8lld  %8.2f  %8.2f  %8.2f  %6lld  %10.2e/%-10.2e  %10.2e/%-10.2e  %8s\n",
+                m.mesh_size_um, static_cast<long long>(m.quality.vertex_count),
+                static_cast<long long>(m.quality.tetrahedron_count), m.mesh_s, m.wall_s, m.cpu_s,
+                static_cast<long long>(m.result.report.steps), u.rms, u.max, e.rms, e.max,
                 is_ref ? "(ref)" : fmt::format("{:.1f}%", 100.0 * e.rms / d_rms).c_str());
   }
 }
@@ -371,19 +404,24 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
 
 int main(int argc, char** argv) {
   int frames = 6;
-  bool quick = false;
+  bool quick = false, keep = false;  // --keep: leave the pipeline's files in the temporary folder
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--frames" && i + 1 < argc) {
       frames = std::atoi(argv[++i]);
     } else if (a == "--quick") {
       quick = true;
+    } else if (a == "--keep") {
+      keep = true;
     } else {
-      std::fprintf(stderr, "usage: filogen-bench-deformation [--frames N] [--quick]\n");
+      std::fprintf(stderr, "usage: filogen-bench-deformation [--frames N] [--quick] [--keep]\n");
       return 2;
     }
   }
   if (quick) frames = std::min(frames, 2);
+  std::printf("load average at start (1, 5, 15 min): %s; wall times include waiting for other programs, cpu times "
+              "are this process's user + system time over all threads\n",
+              load_average().c_str());
   const std::vector<double> steps_s = quick ? std::vector<double>{5, 0.5} : std::vector<double>{10, 5, 2, 1, 0.5, 0.25};
   const double reference_h_s = quick ? 0.1 : 0.05;
   const std::vector<double> sizes_um = quick ? std::vector<double>{2.4, 1.2} : std::vector<double>{2.4, 1.8, 1.2, 0.9};
@@ -441,6 +479,9 @@ int main(int argc, char** argv) {
     mesh_size_table(params, problem, sizes_um, reference_size_um);
     std::fflush(stdout);
   }
-  fs::remove_all(root);
+  if (keep)
+    std::printf("\npipeline files kept in %s\n", root.string().c_str());
+  else
+    fs::remove_all(root);
   return 0;
 }
