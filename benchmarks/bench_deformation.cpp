@@ -176,22 +176,35 @@ struct Run {
   std::vector<Eigen::Vector3d> nodes;
 };
 
-Run simulate(const StepProblem& problem, const StepSettings& settings) {
+/// Times of a call: the best wall and cpu time of `repeats` runs (the cores are shared with
+/// other programs; the best run is the least disturbed one).
+template <class F>
+void best_time(int repeats, double& wall_s, double& cpu_s, F&& work) {
+  wall_s = cpu_s = 1e300;
+  for (int i = 0; i < repeats; ++i) {
+    const auto t0 = Clock::now();
+    const double c0 = process_cpu_s();
+    work();
+    wall_s = std::min(wall_s, seconds_since(t0));
+    cpu_s = std::min(cpu_s, process_cpu_s() - c0);
+  }
+}
+
+Run simulate(const StepProblem& problem, const StepSettings& settings, int repeats) {
   Run r;
-  const auto t0 = Clock::now();
-  const double c0 = process_cpu_s();
-  r.result = advance(problem.body, problem.x0, problem.v0, problem.beams, problem.loads, settings);
-  r.wall_s = seconds_since(t0);
-  r.cpu_s = process_cpu_s() - c0;
+  best_time(repeats, r.wall_s, r.cpu_s, [&] {
+    r.result = advance(problem.body, problem.x0, problem.v0, problem.beams, problem.loads, settings);
+  });
   r.nodes = tree_positions(problem, r.result.filopodia, r.result.x);
   return r;
 }
 
 // ---- internal step h ------------------------------------------------------------------------
 
-void internal_step_table(const StepProblem& problem, const std::vector<double>& steps_s, double reference_h_s) {
+void internal_step_table(const StepProblem& problem, const std::vector<double>& steps_s, double reference_h_s,
+                         int repeats) {
   const auto& base = problem.settings;
-  const Run ref = simulate(problem, with_step(base, reference_h_s, false));
+  const Run ref = simulate(problem, with_step(base, reference_h_s, false), 1);
   const auto start_nodes = tree_positions(problem, problem.beams, problem.x0);
   const auto tips = tree_tips(problem);
   double tip_max = 0.0;
@@ -209,18 +222,24 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
               "wall [s]", "cpu [s]", "steps", "redone", "node max um", "node RMS um", "body RMS um", "body max um",
               "inverted");
   std::optional<Run> preset_run;
+  Stats finest;  // node error of the smallest h (for the reference's own error)
   for (double h : steps_s)
     for (bool reuse : {true, false}) {
-      Run r = simulate(problem, with_step(base, h, reuse));
+      Run r = simulate(problem, with_step(base, h, reuse), repeats);
       const Stats node = point_stats(r.nodes, ref.nodes);
       const Stats body = vertex_stats(r.result.x, ref.result.x);
       std::printf("  %7g  %-17s  %8.3f  %7.3f  %6lld  %6lld  %11.2e  %11.2e  %11.2e  %11.2e  %8d\n", h,
                   factorization_name(reuse), r.wall_s, r.cpu_s, static_cast<long long>(r.result.report.steps),
                   static_cast<long long>(r.result.report.rejected_steps), node.max, node.rms, body.rms, body.max,
                   r.result.inverted);
+      if (h == *std::min_element(steps_s.begin(), steps_s.end()) && !reuse) finest = node;
       if (std::abs(h - base.coupling.step_s) < 1e-12 && reuse == base.coupling.reuse_body_factorization)
         preset_run = std::move(r);
     }
+  const double h_min = *std::min_element(steps_s.begin(), steps_s.end());
+  std::printf("  the reference's own error, if first order in h (err ~ C (h - h_ref)): node RMS ~ %.1e um, max ~ %.1e "
+              "um\n",
+              finest.rms * reference_h_s / (h_min - reference_h_s), finest.max * reference_h_s / (h_min - reference_h_s));
   if (preset_run) {
     const PhaseTimes& t = preset_run->result.report.times;
     std::printf("  wall time by phase at the preset setting: body assembly %.3f s, body factorization %.3f s, "
@@ -337,7 +356,8 @@ double rms_norm(const std::vector<Eigen::Vector3d>& a) {
   return stats(a.size(), [&](std::size_t i) { return a[i].norm(); }).rms;
 }
 
-void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<double> sizes_um, double reference_um) {
+void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<double> sizes_um, double reference_um,
+                     int repeats) {
   const auto seed = static_cast<std::uint64_t>(p.run.seed);
   Rng shape_rng(seed, "geometry-cell", 0, 0);  // the stream of geometry --init
   const geometry::StarBody star(p.cell, shape_rng);
@@ -352,11 +372,9 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
     m.mesh_s = seconds_since(t0);
     m.body.emplace(mesh.vertices, mesh.tetrahedra, body_material(p.deformation));
     const Eigen::VectorXd x0 = m.body->rest_positions();
-    t0 = Clock::now();
-    const double c0 = process_cpu_s();
-    m.result = advance(*m.body, x0, Eigen::VectorXd::Zero(x0.size()), {}, problem.loads, settings);
-    m.wall_s = seconds_since(t0);
-    m.cpu_s = process_cpu_s() - c0;
+    best_time(size == reference_um ? 1 : repeats, m.wall_s, m.cpu_s, [&] {
+      m.result = advance(*m.body, x0, Eigen::VectorXd::Zero(x0.size()), {}, problem.loads, settings);
+    });
     runs.push_back(std::move(m));
   }
   // Sample points: vertices and tetrahedron centroids of the coarsest mesh inside every rest mesh.
@@ -420,12 +438,13 @@ int main(int argc, char** argv) {
   }
   if (quick) frames = std::min(frames, 2);
   std::printf("load average at start (1, 5, 15 min): %s; wall times include waiting for other programs, cpu times "
-              "are this process's user + system time over all threads\n",
-              load_average().c_str());
+              "are this process's user + system time over all threads; table rows: best of %d runs\n",
+              load_average().c_str(), quick ? 1 : 2);
   const std::vector<double> steps_s = quick ? std::vector<double>{5, 0.5} : std::vector<double>{10, 5, 2, 1, 0.5, 0.25};
   const double reference_h_s = quick ? 0.1 : 0.05;
   const std::vector<double> sizes_um = quick ? std::vector<double>{2.4, 1.2} : std::vector<double>{2.4, 1.8, 1.2, 0.9};
   const double reference_size_um = quick ? 0.9 : 0.6;
+  const int repeats = quick ? 1 : 2;  // timed runs per row (best kept); the references run once
 
   filogen::log::set_level(filogen::log::Level::warn);
   const fs::path root = fs::temp_directory_path() / fmt::format("filogen-bench-deformation-{}", getpid());
@@ -469,14 +488,14 @@ int main(int argc, char** argv) {
                 "advance() and the error after ΔT against the reference, over filopodium tree nodes and body vertices\n",
                 presets[k].name, global_step_s(problem.settings), params.deformation.internal_step_s,
                 params.deformation.body_factorization.c_str());
-    internal_step_table(problem, steps_s, reference_h_s);
+    internal_step_table(problem, steps_s, reference_h_s, repeats);
     std::fflush(stdout);
 
     std::printf("\nBody mesh size, %s: the star body of geometry --init meshed at each size, body only (no "
                 "filopodia), loads of step 1 (its pressure field, a function of rest position, and the handle motion); "
                 "displacement x - X and deformation (rigid fit of the samples removed) against the finest mesh\n",
                 presets[k].name);
-    mesh_size_table(params, problem, sizes_um, reference_size_um);
+    mesh_size_table(params, problem, sizes_um, reference_size_um, repeats);
     std::fflush(stdout);
   }
   if (keep)
