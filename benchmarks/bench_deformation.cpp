@@ -404,16 +404,16 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
               "%s; reference RMS displacement %.3f um, RMS deformation %.4f um\n",
               reference_um, X.size(), runs.front().mesh_size_um, settings.coupling.step_s,
               factorization_name(settings.coupling.reuse_body_factorization), u_rms, d_rms);
-  std::printf("  %9s  %8s  %8s  %8s  %8s  %8s  %6s  %21s  %21s  %8s\n", "size [um]", "vertices", "tets",
-              "mesh [s]", "wall [s]", "cpu [s]", "steps", "displ. RMS/max um", "deform. RMS/max um", "rel. def");
+  std::printf("  %9s  %8s  %8s  %8s  %8s  %8s  %6s  %6s  %21s  %21s  %8s\n", "size [um]", "vertices", "tets",
+              "mesh [s]", "wall [s]", "cpu [s]", "steps", "redone", "displ. RMS/max um", "deform. RMS/max um", "rel. def");
   for (const auto& m : runs) {
     sample(m, X, y, d);
     const Stats u = point_stats(y, y_ref), e = point_stats(d, d_ref);
     const bool is_ref = &m == &runs.back();
-    std::printf("  %9.2g  %8lld  %8lld  %8.2f  %8.2f  %8.2f  %6lld  %10.2e/%-10.2e  %10.2e/%-10.2e  %8s\n",
+    std::printf("  %9.2g  %8lld  %8lld  %8.2f  %8.2f  %8.2f  %6lld  %6lld  %10.2e/%-10.2e  %10.2e/%-10.2e  %8s\n",
                 m.mesh_size_um, static_cast<long long>(m.quality.vertex_count),
                 static_cast<long long>(m.quality.tetrahedron_count), m.mesh_s, m.wall_s, m.cpu_s,
-                static_cast<long long>(m.result.report.steps), u.rms, u.max, e.rms, e.max,
+                static_cast<long long>(m.result.report.steps), static_cast<long long>(m.result.report.rejected_steps), u.rms, u.max, e.rms, e.max,
                 is_ref ? "(ref)" : fmt::format("{:.1f}%", 100.0 * e.rms / d_rms).c_str());
   }
 }
