@@ -296,16 +296,21 @@ void run(CoupledSystem& sys, const TetBody& body, const Eigen::VectorXd& x, int 
   EXPECT_TRUE(r.converged);
 }
 
+/// A coupled system of the crowd with nominal step h and the damping used throughout.
+CoupledSystem damped_system(const Crowd& c, double h) {
+  CouplingSettings cs;
+  cs.step_s = h;
+  cs.damping = {0.1, 0.1};
+  return CoupledSystem(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+}
+
 }  // namespace
 
 TEST(CoupledSystemHardCases, HugeStepsAreStable) {
   // h·ω ≫ 1 for every elastic mode: one step of 20 s (a whole ΔT) and steps of 100 s.
   for (double h : {20.0, 100.0}) {
     Crowd c(6, 2, 5e4, 1e3);
-    CouplingSettings cs;
-    cs.step_s = h;
-    cs.damping = {0.1, 0.1};
-    CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+    CoupledSystem sys = damped_system(c, h);
     run(sys, *c.s.body, c.s.x, 5, 10.0);
     expect_sane(sys, *c.s.body, 1e3);
   }
@@ -314,10 +319,7 @@ TEST(CoupledSystemHardCases, HugeStepsAreStable) {
 TEST(CoupledSystemHardCases, StiffnessContrastOf50To1AndMore) {
   for (double contrast : {50.0, 1e3, 1e5}) {
     Crowd c(4, 1, 1e3 * contrast, 1e3);
-    CouplingSettings cs;
-    cs.step_s = 0.5;
-    cs.damping = {0.1, 0.1};
-    CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+    CoupledSystem sys = damped_system(c, 0.5);
     run(sys, *c.s.body, c.s.x, 10, 1.0);
     expect_sane(sys, *c.s.body, 1e3);
   }
@@ -326,10 +328,7 @@ TEST(CoupledSystemHardCases, StiffnessContrastOf50To1AndMore) {
 TEST(CoupledSystemHardCases, NearlyIncompressibleBody) {
   for (double nu : {0.49, 0.499}) {
     Crowd c(4, 1, 5e4, 1e3, nu);
-    CouplingSettings cs;
-    cs.step_s = 1.0;
-    cs.damping = {0.1, 0.1};
-    CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+    CoupledSystem sys = damped_system(c, 1.0);
     run(sys, *c.s.body, c.s.x, 10, 50.0);
     expect_sane(sys, *c.s.body, 1e3);
   }
@@ -337,20 +336,14 @@ TEST(CoupledSystemHardCases, NearlyIncompressibleBody) {
 
 TEST(CoupledSystemHardCases, FiftyFilopodiaWithFiveBranchesEach) {
   Crowd c(50, 5, 5e4, 1e3);
-  CouplingSettings cs;
-  cs.step_s = 1.0;
-  cs.damping = {0.1, 0.1};
-  CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+  CoupledSystem sys = damped_system(c, 1.0);
   run(sys, *c.s.body, c.s.x, 5, 1.0);
   expect_sane(sys, *c.s.body, 1e4);
 }
 
 TEST(CoupledSystemHardCases, ANinetyDegreeTurnInOneStep) {
   Crowd c(6, 2, 5e4, 1e3);
-  CouplingSettings cs;
-  cs.step_s = 5.0;
-  cs.damping = {0.1, 0.1};
-  CoupledSystem sys(*c.s.body, c.s.x, Eigen::VectorXd::Zero(c.s.x.size()), c.filopodia, cs);
+  CoupledSystem sys = damped_system(c, 5.0);
   // The handle turns by 90° within one step of 5 s (then holds for three more).
   const Handle h = hold_everything(*c.s.body, c.s.x, 1e4);
   const Eigen::Vector3d axis = Eigen::Vector3d::UnitX();
