@@ -286,7 +286,7 @@ void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eige
     if (Eigen::LLT<Eigen::Matrix<double, 12, 12>>(shifted).info() != Eigen::Success) {
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eig(Ke);
       if (eig.eigenvalues().minCoeff() < 0.0)
-        Ke = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() * eig.eigenvectors().transpose();
+        Ke = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose();
     }
     for (int i = 0; i < 12; ++i)
       for (int j = 0; j < 12; ++j) values[slots_[k][12 * i + j]] += Ke(i, j);

@@ -20,8 +20,11 @@
 // The internal force is the exact gradient Gᵀ K_n d, G = ∂d/∂q computed by forward-mode
 // automatic differentiation of the kinematics. The stiffness for the implicit step is the exact
 // Hessian, material part Gᵀ K_n G plus geometric part Σ_i (K_n d)_i ∂²d_i/∂q² (the latter by
-// forward differences of the exact G), projected per element onto the positive semi-definite
-// cone (negative eigenvalues, from compression or large end moments, set to zero). Without the
+// forward differences of the exact G), made positive semi-definite per element by taking the
+// absolute value of its negative eigenvalues (from compression or large end moments). Clamping
+// them to zero instead leaves directions held only by the medium's drag, along which a step can
+// fling the filopodium (363 internal steps at the smallest h in one phospho-defective frame,
+// against 36 with absolute values). Without the
 // geometric part a floppy filopodium (P L²/EI ≫ 1, the presets' regime) makes the linearized
 // implicit step oscillate: 219 internal steps instead of 14 to settle one ΔT in
 // CoupledSystemHardCases.HugeStepsAreStable.

@@ -437,6 +437,7 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
     }
     t += h_try;
     ++out.steps;
+    if (!(badness <= 1.0)) ++out.forced_steps;
     out.smallest_step_s = std::min(out.smallest_step_s, h_try);
     h = std::min(h_nominal, std::max(h_try, resize * h_try));
     out.max_iterations = std::max(out.max_iterations, r.iterations);

@@ -105,6 +105,7 @@ struct IntegrationReport {
   PhaseTimes times;
   std::int64_t steps = 0;           ///< accepted internal steps
   std::int64_t rejected_steps = 0;  ///< steps redone shorter
+  std::int64_t forced_steps = 0;    ///< steps taken at the smallest h (nominal/4096) beyond the limits
   double smallest_step_s = 1e300;
   std::int64_t max_iterations = 0;  ///< Gauss–Seidel sweeps, worst step
   double max_residual_um = 0.0, max_violation_um = 0.0, max_violation_rad = 0.0;
@@ -137,6 +138,7 @@ class CoupledSystem {
   /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
   /// out in one step, a fast turn). The indicators scale like h², so each next (or retried) step
   /// is sized for 0.8 of the limits, between ¼ and 4 times the last, never above the nominal h.
+  /// At h = nominal/4096 a step is taken whatever the indicators (counted in forced_steps).
   IntegrationReport integrate(double duration_s, const LoadFunction& loads, Handle handle);
 
   /// The dynamic state, to take a step back (step-size control).

@@ -420,6 +420,10 @@ void run(const ModuleInvocation& inv) {
       r.filopodia.size());
   out.summaries.push_back(ie);
   if (r.inverted > 0) log::warn("{} body tetrahedra are inverted after step {}", r.inverted, inv.step);
+  if (ir.forced_steps > 0)
+    log::warn("{} internal steps were taken at the smallest step {:.3g} s although they changed the beams or the body "
+              "more than the step control allows",
+              ir.forced_steps, settings.coupling.step_s / 4096.0);
   if (!ir.converged)
     log::warn("base coupling did not reach {} µm within {} Gauss–Seidel sweeps (left {:.3g} µm)",
               settings.coupling.tolerance_um, settings.coupling.max_iterations, ir.max_residual_um);

@@ -11,6 +11,9 @@
 namespace filogen::deformation {
 namespace {
 
+/// Shortest beam element at a branch tip, in compartments (see build_beam_model).
+constexpr double kMinElementCompartments = 1.5;
+
 Eigen::Matrix3d slerp(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B, double t) {
   return exp_map(t * log_map(B * A.transpose())) * A;
 }
@@ -74,6 +77,19 @@ BeamModel build_beam_model(const FilopodiumNodes& nodes, const std::unordered_ma
     const bool stride_node = depth[i] % stride == 0 && 2 * to_tip[i] >= stride;
     selected[i] = tip[i] || branch_point[i] || stride_node;
   }
+  // A tip closer than kMinElementCompartments to its last beam node (a side branch one
+  // compartment long, a tip segment of a few nm) would make an element far shorter than its
+  // radius, no longer a beam and numerically wild: it and the nodes before it ride rigidly on
+  // that beam node instead.
+  std::vector<std::int32_t> rides_on(n, -1);  // tree node index of the carrier
+  for (std::size_t i = 1; i < n; ++i) {
+    if (!selected[i] || !tip[i] || branch_point[i]) continue;
+    std::size_t a = static_cast<std::size_t>(nodes.parent[i]);
+    while (!selected[a]) a = static_cast<std::size_t>(nodes.parent[a]);
+    if (s[i] - s[a] >= kMinElementCompartments * lc) continue;
+    selected[i] = 0;
+    for (std::size_t k = i; k != a; k = static_cast<std::size_t>(nodes.parent[k])) rides_on[k] = static_cast<std::int32_t>(a);
+  }
 
   // ---- frames of the tree nodes at the start of the step -----------------------------------
   std::vector<Eigen::Matrix3d> frame(n);
@@ -131,7 +147,19 @@ BeamModel build_beam_model(const FilopodiumNodes& nodes, const std::unordered_ma
   model.body.base.barycentric = nodes.base_barycentric;
   model.body.base.rest_rotation = rest.base[nodes.filopodium];
   model.body.base_radius_um = nodes.base_radius_um;
-  if (count < 2) return model;  // a base alone: it moves with the body
+  // Riders keep their offset and frame in their carrier's frame (the base's for a filopodium
+  // without elements, which then moves rigidly with its tetrahedron).
+  model.carrier.assign(n, -1);
+  model.offset.assign(n, Eigen::Vector3d::Zero());
+  model.relative_frame.assign(n, Eigen::Matrix3d::Identity());
+  for (std::size_t i = 1; i < n; ++i) {
+    const std::size_t a = count < 2 ? 0 : (rides_on[i] >= 0 ? static_cast<std::size_t>(rides_on[i]) : SIZE_MAX);
+    if (a == SIZE_MAX) continue;
+    model.carrier[i] = static_cast<std::int32_t>(a);
+    model.offset[i] = frame[a].transpose() * (nodes.position[i] - nodes.position[a]);
+    model.relative_frame[i] = frame[a].transpose() * frame[i];
+  }
+  if (count < 2) return model;  // a base alone (and its riders): it moves with the body
 
   std::vector<BeamElement> elements;
   for (std::size_t i = 1; i < n; ++i) {
@@ -180,6 +208,11 @@ BeamModel build_beam_model(const FilopodiumNodes& nodes, const std::unordered_ma
     if (nodes.force[i].squaredNorm() == 0.0) continue;
     if (model.beam_node[i] >= 0) {
       model.body.external.segment<3>(6 * model.beam_node[i]) += nodes.force[i];
+    } else if (model.carrier[i] >= 0) {  // a rider: the force and its moment on the carrier
+      const auto c = model.beam_node[static_cast<std::size_t>(model.carrier[i])];
+      model.body.external.segment<3>(6 * c) += nodes.force[i];
+      model.body.external.segment<3>(6 * c + 3) +=
+          (nodes.position[i] - nodes.position[static_cast<std::size_t>(model.carrier[i])]).cross(nodes.force[i]);
     } else {
       const auto& e = elements[static_cast<std::size_t>(model.element[i])];
       const double t = model.parameter[i];
@@ -199,14 +232,25 @@ void tree_node_states(const BeamModel& model, const FilopodiumBody& body, const 
     const Eigen::Vector3d r = body.base.position(cell, x);
     const Eigen::Matrix3d R = body.base.rotation(cell, x);
     for (std::size_t i = 0; i < n; ++i) {
-      position[i] = r + (model.nodes.position[i] - model.nodes.position[0]);
-      state[i].rotation = R;
+      position[i] = r + R * model.offset[i];
+      state[i].rotation = R * model.relative_frame[i];
       state[i].velocity.setZero();
     }
     return;
   }
   const auto& elements = body.tree.elements();
   for (std::size_t i = 0; i < n; ++i) {
+    if (model.carrier[i] >= 0) {
+      const auto c = static_cast<std::size_t>(model.beam_node[static_cast<std::size_t>(model.carrier[i])]);
+      const Eigen::Matrix3d& Rc = body.state.rotation[c];
+      const Eigen::Vector3d arm = Rc * model.offset[i];
+      position[i] = body.state.position[c] + arm;
+      state[i].rotation = Rc * model.relative_frame[i];
+      const Eigen::Matrix<double, 6, 1> vc = body.velocity.segment<6>(6 * static_cast<Eigen::Index>(c));
+      state[i].velocity.head<3>() = vc.head<3>() + vc.tail<3>().cross(arm);
+      state[i].velocity.tail<3>() = vc.tail<3>();
+      continue;
+    }
     const auto b = model.beam_node[i];
     if (b >= 0) {
       position[i] = body.state.position[static_cast<std::size_t>(b)];

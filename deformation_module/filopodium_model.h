@@ -15,7 +15,9 @@
 // primary branch leaves the base with the base's rest rotation Ω in its tetrahedron.
 // Back to the tree: every other node lies on one element at arc-length parameter t; its position
 // is the cubic Hermite curve of the element (end tangents from the end nodes' frames, scaled by
-// the chord), its frame the slerp of the end frames, its velocity linear in t.
+// the chord), its frame the slerp of the end frames, its velocity linear in t. A tip less than
+// 1.5 compartments beyond its last beam node (a side branch just born, a tip segment of a few
+// nm) is no beam: it rides rigidly on that node, its force applied there with its moment.
 #pragma once
 #include <Eigen/Core>
 #include <cstdint>
@@ -61,6 +63,12 @@ struct BeamModel {
   std::vector<std::int32_t> beam_node;   ///< per tree node: its beam node, or −1
   std::vector<std::int32_t> element;     ///< per tree node without a beam node: the element it lies on
   std::vector<double> parameter;         ///< … and its arc-length parameter t in (0, 1)
+  /// Riders: tree nodes carried rigidly by another tree node (its index here, −1 otherwise) —
+  /// a tip less than 1.5 compartments beyond its last beam node, with the nodes in between, and
+  /// every node of a filopodium too short for one element (carried by its base).
+  std::vector<std::int32_t> carrier;
+  std::vector<Eigen::Vector3d> offset;          ///< rider position in the carrier's frame [µm]
+  std::vector<Eigen::Matrix3d> relative_frame;  ///< rider frame in the carrier's frame
 };
 
 struct BeamModelSettings {
