@@ -75,7 +75,7 @@ void run(const ModuleInvocation& inv) {
               saturated, 100.0 * saturated_fraction, max_count);
 
   if (inv.tiff) {
-    std::filesystem::create_directories(inv.tiff->parent_path());
+    if (!inv.tiff->parent_path().empty()) std::filesystem::create_directories(inv.tiff->parent_path());
     tiff::write_imagej_tiff(*inv.tiff, counts.data(), image.shape, image.voxel_size_um);
   }
   h5::Writer w(inv.out, FileKind::image, inv.provenance());

@@ -100,6 +100,15 @@ TEST_F(MicroscopeModule, WritesImageAndTiffWithTheVoxelSize) {
   EXPECT_EQ(sha256_file(dir_ / "image.h5"), first);
 }
 
+TEST_F(MicroscopeModule, ATiffPathWithoutAFolderIsWrittenInTheWorkingDirectory) {
+  const fs::path p = params(), texture = dir_ / "texture.h5";
+  write_texture(texture, 2, sha256_file(p));
+  const auto r = run_command("cd " + dir_.path().string() + " && " + kMicroscope + " --params " + p.string() +
+                             " --step 2 --texture " + texture.string() + " --out image.h5 --tiff t002.tif");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir_ / "t002.tif"));
+}
+
 TEST_F(MicroscopeModule, BadInputsAreReportedAndNothingIsWritten) {
   const fs::path p = params();
   write_texture(dir_ / "texture.h5", 2, sha256_file(p));
