@@ -87,7 +87,7 @@ struct CouplingReport {
   bool converged = true;
   /// Linearization error indicators of the step: the largest change of a beam element's
   /// deformational rotation [rad] and stretch [relative], and the largest body vertex
-  /// displacement [µm]. `advance` (deformation.h) halves h when they are too large.
+  /// displacement [µm]. `integrate` shortens h when they are too large.
   double beam_rotation_change_rad = 0.0;
   double beam_stretch_change = 0.0;
   double body_displacement_um = 0.0;
