@@ -210,7 +210,7 @@ struct DeformationParams {
     v(poisson_cell, "poisson_cell", "ν_c: Poisson ratio of the cell body", Range::half_open(-1.0, 0.5));
     v(density_pg_per_um3, "density_pg_per_um3", "mass density of body and filopodia [pg/µm³] (water: 1)",
       Range::positive());
-    v(internal_step_s, "internal_step_s", "h: implicit-Euler step inside one global step [s]", Range::positive());
+    v(internal_step_s, "internal_step_s", "h: nominal implicit-Euler step inside one global step (the step control shortens it) [s]", Range::positive());
     v(rayleigh_stiffness_s, "rayleigh_stiffness_s", "r_K: Rayleigh stiffness damping [s]", Range::non_negative());
     v(rayleigh_mass_per_s, "rayleigh_mass_per_s", "r_M: Rayleigh mass damping [1/s]", Range::non_negative());
     v(cell_pressure_pa, "cell_pressure_pa", "P_cb: magnitude of the random pressures on the body surface [Pa]",
