@@ -41,6 +41,7 @@ add_subdirectory(deformation_module)
 add_subdirectory(texture_module)
 add_subdirectory(microscope)
 add_subdirectory(supervisor)
+add_subdirectory(examples/custom_module)  # a module written against the contract only
 
 if(FILOGEN_BUILD_TESTS)
   enable_testing()

@@ -30,3 +30,14 @@ target_link_libraries(test_texture_module PRIVATE filogen_texture)  # synthetic 
 filogen_module_test(test_deformation_module filogen-deformation)
 add_dependencies(test_deformation_module filogen-geometry)
 target_link_libraries(test_deformation_module PRIVATE Eigen3::Eigen)
+
+# Swapping a module, shown: examples/custom_module through [modules] and rerun --binary.
+add_executable(test_custom_module test_custom_module.cpp)
+target_link_libraries(test_custom_module PRIVATE filogen_common GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_include_directories(test_custom_module PRIVATE "${PROJECT_SOURCE_DIR}")
+target_compile_definitions(test_custom_module PRIVATE
+  FILOGEN_BIN_DIR="${CMAKE_BINARY_DIR}/bin" FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(test_custom_module PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/tests")
+add_dependencies(test_custom_module filogen filogen-example-microscope filogen-geometry filogen-deformation
+                 filogen-texture filogen-microscope)
+gtest_discover_tests(test_custom_module PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
