@@ -10,6 +10,7 @@
 #include "common/params.h"
 #include "common/schema.h"
 #include "common/version.h"
+#include "supervisor/export.h"
 #include "supervisor/supervisor.h"
 
 namespace {
@@ -63,6 +64,15 @@ int body(int argc, char** argv) {
   rerun->add_option("--module", module_name, "geometry | deformation | texture | microscope")->required();
   rerun->add_option("--binary", binary, "run this executable instead (it must honour the module contract)");
 
+  std::string export_format, export_dir;
+  bool export_force = false;
+  auto* export_cmd = app.add_subcommand(
+      "export", "export a completed run as a Cell Tracking Challenge (ctc) or BBBC046 dataset (docs/ground_truth.md)");
+  export_cmd->add_option("run", out_dir, "completed run folder")->required();
+  export_cmd->add_option("--format", export_format, "ctc | bbbc046")->required();
+  export_cmd->add_option("-o,--out", export_dir, "export folder")->required();
+  export_cmd->add_flag("--force", export_force, "replace an earlier export in a non-empty export folder");
+
   std::vector<std::string> files;
   auto* validate = app.add_subcommand("validate", "check HDF5 files against their schema and summarise them");
   validate->add_option("files", files, "geometry.h5, deformation.h5, texture.h5 or image.h5 files")->required();
@@ -105,6 +115,13 @@ int body(int argc, char** argv) {
     std::optional<std::filesystem::path> bin;
     if (!binary.empty()) bin = binary;
     supervisor::rerun(out_dir, step, module_from_name(module_name), bin, verbose);
+  } else if (*export_cmd) {
+    supervisor::ExportOptions o;
+    o.run = out_dir;
+    o.dest = export_dir;
+    o.format = supervisor::export_format_from_name(export_format);
+    o.force = export_force;
+    supervisor::export_run(o);
   } else if (*validate) {
     for (const auto& f : files) std::fputs(validate_file(f).to_text(f).c_str(), stdout);
   } else if (*params) {

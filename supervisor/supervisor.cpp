@@ -13,6 +13,7 @@
 #include "common/progress.h"
 #include "common/sha256.h"
 #include "common/version.h"
+#include "supervisor/ground_truth.h"
 #include "supervisor/manifest.h"
 #include "supervisor/process.h"
 
@@ -317,12 +318,15 @@ void run(const RunOptions& o) {
   Runner runner(o.out, o.verbose);
   runner.fresh_manifest();
   runner.run_all();
-  log::info("run complete: {} (images in {})", o.out.string(), (o.out / "images").string());
+  write_ground_truth(o.out);
+  log::info("run complete: {} (images in {}, ground truth in {} and {})", o.out.string(), (o.out / "images").string(),
+            (o.out / "masks").string(), (o.out / "tracks").string());
 }
 
 void resume(const fs::path& out, bool verbose) {
   Runner runner = open_run(out, verbose);
   runner.run_all();
+  write_ground_truth(out);
   log::info("run complete: {}", out.string());
 }
 

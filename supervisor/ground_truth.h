@@ -1,0 +1,48 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Ground truth of a completed run (DESIGN.md run directory; issue #7 part 2; docs/ground_truth.md):
+//   OUT/masks/mask_tNNN.tif   uint16 labels on the camera (output) grid, BBBC046 coding
+//                             (0 background, 50 body, 100·k + j branch j of filopodium k),
+//                             ImageJ stack with the image's voxel size
+//   OUT/tracks/tips.csv       per-branch tip trajectories (deformed positions, µm)
+//   OUT/tracks/lengths.csv    branch lengths per frame (µm)
+//   OUT/tracks/lifetimes.csv  first/last frame of every branch, its mother branch
+//   OUT/tracks/events.csv     appearance, branching, retraction start, disappearance
+#pragma once
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace filogen::supervisor {
+
+/// A label volume [z][y][x] on a regular grid; voxel (0,0,0) is centred at origin_um.
+struct LabelGrid {
+  std::array<std::int64_t, 3> shape{};      ///< (nz, ny, nx)
+  std::array<double, 3> voxel_size_um{};    ///< (z, y, x)
+  std::array<double, 3> origin_um{};        ///< (z, y, x) centre of voxel (0,0,0)
+  std::vector<std::uint16_t> data;
+};
+
+/// Centre sampling of labels onto another grid: every output voxel gets the label of the input
+/// voxel whose cell contains the output voxel's centre (nearest neighbour; ties round half away
+/// from zero), 0 outside the input grid. Labels are never averaged. `out` gives shape, voxel
+/// size and origin; its data is replaced.
+void sample_labels(const LabelGrid& in, LabelGrid& out);
+
+/// Number of frames of a completed run. Throws InputError naming the first step and module
+/// without a completed record in OUT/manifest.json (or whose output file is missing), or when
+/// OUT is not a run folder.
+std::int64_t completed_frames(const std::filesystem::path& out);
+
+/// Writes OUT/masks and OUT/tracks for a completed run (replacing earlier ones). Deterministic.
+/// Throws InputError (incomplete run, bad step files) or IoError.
+void write_ground_truth(const std::filesystem::path& out);
+
+/// Whether OUT/masks and OUT/tracks are complete for `frames` frames.
+bool ground_truth_present(const std::filesystem::path& out, std::int64_t frames);
+
+/// Frame number with at least 3 digits ("007", "1234"), as in OUT/images/tNNN.tif.
+std::string frame_digits(std::int64_t frame);
+
+}  // namespace filogen::supervisor

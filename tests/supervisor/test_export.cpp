@@ -1,0 +1,321 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Ground truth (OUT/masks, OUT/tracks) and `filogen export` (ctc, bbbc046) on a small synthetic
+// run folder written through h5::Writer, plus the CTC validity rules (issue #7 parts 2, 3, 8).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "common/error.h"
+#include "common/h5.h"
+#include "common/module_contract.h"
+#include "common/tiff_io.h"
+#include "supervisor/export.h"
+#include "supervisor/ground_truth.h"
+#include "supervisor/manifest.h"
+#include "tests/support/run_command.h"
+#include "tests/support/temp_dir.h"
+
+namespace {
+using namespace filogen;
+using namespace filogen::supervisor;
+namespace fs = std::filesystem;
+
+struct Values {
+  std::vector<std::size_t> shape;
+  std::vector<double> data;
+};
+
+template <class T>
+std::vector<T> cast(const std::vector<double>& v) {
+  return std::vector<T>(v.begin(), v.end());
+}
+
+/// Writes a schema-valid file of `kind`: the datasets in `values` as given, every other required
+/// dataset zero-filled with the extents in `dims` (default 2), attributes from `attrs`
+/// ("/dataset@name") or 1.0.
+void write_kind(const fs::path& file, FileKind kind, std::int64_t step, const std::map<std::string, std::int64_t>& dims,
+                const std::map<std::string, Values>& values,
+                const std::map<std::string, std::vector<double>>& attrs = {}) {
+  h5::Provenance p;
+  p.module = "test";
+  p.module_version = "0";
+  p.step = step;
+  p.time_s = 20.0 * static_cast<double>(step);
+  p.delta_t_s = 20.0;
+  p.params_sha256 = "0";
+  h5::Writer w(file, kind, p);
+  for (const DatasetSpec& spec : schema(kind).datasets) {
+    if (!spec.required && !values.count(spec.path)) continue;
+    Values v;
+    if (auto it = values.find(spec.path); it != values.end()) {
+      v = it->second;
+    } else {
+      std::size_t n = 1;
+      for (const Dim& d : spec.shape) {
+        const std::int64_t e = std::holds_alternative<std::int64_t>(d) ? std::get<std::int64_t>(d)
+                               : dims.count(std::get<std::string>(d)) ? dims.at(std::get<std::string>(d))
+                                                                       : 2;
+        v.shape.push_back(static_cast<std::size_t>(e));
+        n *= static_cast<std::size_t>(e);
+      }
+      v.data.assign(n, 0.0);
+    }
+    switch (spec.dtype) {
+      case Dtype::float64: w.write(spec.path, v.data, v.shape); break;
+      case Dtype::float32: w.write(spec.path, cast<float>(v.data), v.shape); break;
+      case Dtype::int64: w.write(spec.path, cast<std::int64_t>(v.data), v.shape); break;
+      case Dtype::int32: w.write(spec.path, cast<std::int32_t>(v.data), v.shape); break;
+      case Dtype::uint32: w.write(spec.path, cast<std::uint32_t>(v.data), v.shape); break;
+      case Dtype::uint16: w.write(spec.path, cast<std::uint16_t>(v.data), v.shape); break;
+      case Dtype::uint8: w.write(spec.path, cast<std::uint8_t>(v.data), v.shape); break;
+      case Dtype::string: break;
+    }
+    for (const AttributeSpec& a : spec.attributes) {
+      const auto it = attrs.find(spec.path + "@" + a.name);
+      w.write_attribute(spec.path, a.name, it != attrs.end() ? it->second : std::vector<double>(3, 1.0));
+    }
+  }
+  w.commit();
+}
+
+Values vec(std::vector<double> d) { return {{d.size()}, std::move(d)}; }
+
+constexpr std::int64_t kFrames = 3;
+
+/// Phantom 8×8×8 voxels of 0.5 µm at origin 0; camera 4×8×8 voxels of (1, 0.5, 0.5) µm at origin 0,
+/// so camera z-slice i samples phantom slice 2i.
+///   body 50: phantom z 0–3, y 0–3, x 0–3 in every frame
+///   filopodium 1 (100): y = 5, z = 2, x 0–7, every frame; its side branch 1 (101) at y = 7, z = 2 in frame 1
+///   filopodium 2 (200): y = 1, z = 6, x 5–7, in frames 0 and 2 only (too thin in frame 1)
+/// Geometry: filopodium 1 branch 0 in all frames, branch 1 in frame 1; filopodium 2 in all frames,
+/// disappearing (state 1) from frame 2.
+void write_run(const fs::path& out, bool complete = true) {
+  for (std::int64_t s = 0; s < kFrames; ++s) {
+    fs::create_directories(StepPaths::step_dir(out, s));
+    // texture
+    std::vector<double> lab(512, 0.0);
+    auto at = [&](int z, int y, int x) -> double& { return lab[static_cast<std::size_t>((z * 8 + y) * 8 + x)]; };
+    for (int z = 0; z < 4; ++z)
+      for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < 4; ++x) at(z, y, x) = 50;
+    for (int x = 0; x < 8; ++x) at(2, 5, x) = 100;
+    if (s == 1)
+      for (int x = 0; x < 8; ++x) at(2, 7, x) = 101;
+    if (s != 1)
+      for (int x = 5; x < 8; ++x) at(6, 1, x) = 200;
+    const std::map<std::string, std::int64_t> tdims = {{"nz", 8}, {"ny", 8}, {"nx", 8}};
+    write_kind(StepPaths::file(out, s, FileKind::texture), FileKind::texture, s, tdims,
+               {{"/labels", {{8, 8, 8}, lab}}},
+               {{"/labels@voxel_size_um", {0.5, 0.5, 0.5}}, {"/labels@origin_um", {0, 0, 0}},
+                {"/phantom@voxel_size_um", {0.5, 0.5, 0.5}}, {"/phantom@origin_um", {0, 0, 0}}});
+    // image
+    std::vector<double> img(256);
+    for (std::size_t i = 0; i < img.size(); ++i) img[i] = static_cast<double>(100 + i + s);
+    write_kind(StepPaths::file(out, s, FileKind::image), FileKind::image, s, {{"nz", 4}, {"ny", 8}, {"nx", 8}},
+               {{"/image", {{4, 8, 8}, img}}},
+               {{"/image@voxel_size_um", {1.0, 0.5, 0.5}}, {"/image@origin_um", {0, 0, 0}}});
+    // geometry
+    std::vector<double> fil = {1, 2}, br = {0, 0}, par = {-1, -1}, len = {3.0 + s, 1.5}, label = {100, 200};
+    if (s == 1) fil = {1, 1, 2}, br = {0, 1, 0}, par = {-1, 0, -1}, len = {4.0, 0.5, 1.5}, label = {100, 101, 200};
+    const std::int64_t nb = static_cast<std::int64_t>(fil.size());
+    write_kind(StepPaths::file(out, s, FileKind::geometry), FileKind::geometry, s,
+               {{"n_branches", nb}, {"n_filopodia", 2}, {"n_nodes", 6}},
+               {{"/filopodia/branches/filopodium", vec(fil)},
+                {"/filopodia/branches/branch", vec(br)},
+                {"/filopodia/branches/parent_branch", vec(par)},
+                {"/filopodia/branches/start_depth", vec(std::vector<double>(fil.size(), 0.0))},
+                {"/filopodia/branches/length", vec(len)},
+                {"/filopodia/branches/label", vec(label)},
+                {"/filopodia/filopodium/id", vec({1, 2})},
+                {"/filopodia/filopodium/state", vec({0, s == 2 ? 1.0 : 0.0})}});
+    // deformation: filopodium 1 nodes 0 → 1 → 2 (branch 0), 1 → 3 (branch 1); filopodium 2 nodes 4 → 5
+    const double dx = 0.1 * static_cast<double>(s);
+    std::vector<double> pos = {1, 1, 1, 2, 1, 1, 3 + dx, 1, 1, 2, 2 + dx, 1, 5, 5, 5, 6, 5, 5 - dx};
+    write_kind(StepPaths::file(out, s, FileKind::deformation), FileKind::deformation, s, {{"n_nodes", 6}},
+               {{"/filopodia/nodes/position", {{6, 3}, pos}},
+                {"/filopodia/nodes/filopodium", vec({1, 1, 1, 1, 2, 2})},
+                {"/filopodia/nodes/branch", vec({0, 0, 0, 1, 0, 0})},
+                {"/filopodia/nodes/parent", vec({-1, 0, 1, 1, -1, 4})}});
+  }
+  Manifest m;
+  m.filogen_version = "test";
+  m.params_sha256 = "0";
+  m.frames = kFrames;
+  for (std::int64_t s = 0; s < kFrames; ++s)
+    for (Module mod : all_modules) {
+      if (!complete && s == 1 && mod == Module::texture) continue;
+      ModuleRecord r;
+      r.output = fs::relative(StepPaths::file(out, s, output_kind(mod)), out).string();
+      m.steps[s][mod] = r;
+    }
+  m.save(out / "manifest.json");
+}
+
+std::string read_text(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::set<std::uint16_t> values_of(const tiff::Stack& s) { return {s.data.begin(), s.data.end()}; }
+
+void expect_voxel_size(const tiff::Stack& s) {
+  EXPECT_NEAR(s.voxel_size_um[0], 1.0, 1e-6);
+  EXPECT_NEAR(s.voxel_size_um[1], 0.5, 1e-6);
+  EXPECT_NEAR(s.voxel_size_um[2], 0.5, 1e-6);
+}
+
+TEST(GroundTruth, SampleLabelsTakesTheVoxelUnderEachCentre) {
+  LabelGrid in;
+  in.shape = {1, 1, 4};
+  in.voxel_size_um = {1, 1, 1};
+  in.origin_um = {0, 0, 0};
+  in.data = {1, 2, 3, 4};
+  LabelGrid out;
+  out.shape = {1, 1, 6};
+  out.voxel_size_um = {1, 1, 0.6};
+  out.origin_um = {0, 0, -0.6};
+  sample_labels(in, out);
+  // centres −0.6 (outside), 0 → 0, 0.6 → 1, 1.2 → 1, 1.8 → 2, 2.4 → 2
+  EXPECT_EQ(out.data, (std::vector<std::uint16_t>{0, 1, 2, 2, 3, 3}));
+}
+
+TEST(GroundTruth, WritesMasksOnTheCameraGridAndTracks) {
+  filogen::testing::TempDir dir("filogen-gt");
+  const fs::path out = dir / "out";
+  write_run(out);
+  write_ground_truth(out);
+  ASSERT_TRUE(ground_truth_present(out, kFrames));
+  const tiff::Stack m0 = tiff::read_tiff_stack(out / "masks" / "mask_t000.tif");
+  EXPECT_EQ(m0.shape, (std::array<std::int64_t, 3>{4, 8, 8}));
+  expect_voxel_size(m0);
+  auto at = [](const tiff::Stack& s, int z, int y, int x) { return s.data[static_cast<std::size_t>((z * 8 + y) * 8 + x)]; };
+  EXPECT_EQ(at(m0, 0, 0, 0), 50);   // camera z 0 ← phantom z 0
+  EXPECT_EQ(at(m0, 1, 5, 3), 100);  // camera z 1 ← phantom z 2
+  EXPECT_EQ(at(m0, 3, 1, 6), 200);  // camera z 3 ← phantom z 6
+  EXPECT_EQ(values_of(m0), (std::set<std::uint16_t>{0, 50, 100, 200}));
+  const tiff::Stack m1 = tiff::read_tiff_stack(out / "masks" / "mask_t001.tif");
+  EXPECT_EQ(values_of(m1), (std::set<std::uint16_t>{0, 50, 100, 101}));
+
+  const std::string tips = read_text(out / "tracks" / "tips.csv");
+  EXPECT_NE(tips.find("filopodium,branch,parent_branch,frame,x_um,y_um,z_um\n"), std::string::npos);
+  EXPECT_NE(tips.find("1,0,-1,0,3,1,1\n"), std::string::npos) << tips;
+  EXPECT_NE(tips.find("1,0,-1,2,3.2,1,1\n"), std::string::npos) << tips;
+  EXPECT_NE(tips.find("1,1,0,1,2,2.1,1\n"), std::string::npos) << tips;
+  EXPECT_NE(tips.find("2,0,-1,1,6,5,4.9\n"), std::string::npos) << tips;
+  const std::string lengths = read_text(out / "tracks" / "lengths.csv");
+  EXPECT_NE(lengths.find("1,0,2,5\n"), std::string::npos) << lengths;
+  EXPECT_NE(lengths.find("1,1,1,0.5\n"), std::string::npos) << lengths;
+  const std::string life = read_text(out / "tracks" / "lifetimes.csv");
+  EXPECT_NE(life.find("1,0,-1,100,0,2,3,40,0\n"), std::string::npos) << life;
+  EXPECT_NE(life.find("1,1,0,101,1,1,1,0,1\n"), std::string::npos) << life;
+  const std::string events = read_text(out / "tracks" / "events.csv");
+  EXPECT_EQ(events,
+            "frame,event,filopodium,branch,parent_branch\n"
+            "0,appearance,1,0,-1\n"
+            "0,appearance,2,0,-1\n"
+            "1,branching,1,1,0\n"
+            "2,retraction_start,2,-1,-1\n"
+            "2,disappearance,1,1,0\n");
+}
+
+TEST(Export, CtcDatasetIsValidAndKeepsTheVoxelSize) {
+  filogen::testing::TempDir dir("filogen-ctc");
+  const fs::path out = dir / "out";
+  write_run(out);
+  export_run({out, dir / "ctc", ExportFormat::ctc, false});
+  EXPECT_TRUE(fs::exists(out / "masks" / "mask_t002.tif"));  // ground truth written on the way
+  const std::vector<std::string> problems = validate_ctc(dir / "ctc");
+  for (const auto& p : problems) ADD_FAILURE() << p;
+  // body, 100, 200 from frame 0; 101 from 1; 200 again from 2 (a gap: new track, parent = before the gap)
+  EXPECT_EQ(read_text(dir / "ctc" / "01_GT" / "TRA" / "man_track.txt"), "1 0 2 0\n2 0 2 0\n3 0 0 0\n4 1 1 0\n5 2 2 3\n");
+  const std::string labels = read_text(dir / "ctc" / "labels.csv");
+  EXPECT_NE(labels.find("1,50,body,-1,-1,0,2,0\n"), std::string::npos) << labels;
+  EXPECT_NE(labels.find("4,101,branch,1,1,1,1,0\n"), std::string::npos) << labels;
+  for (const char* f : {"01/t001.tif", "01_GT/SEG/man_seg001.tif", "01_GT/TRA/man_track001.tif"}) {
+    SCOPED_TRACE(f);
+    const tiff::Stack s = tiff::read_tiff_stack(dir / "ctc" / f);
+    EXPECT_EQ(s.shape, (std::array<std::int64_t, 3>{4, 8, 8}));
+    expect_voxel_size(s);
+  }
+  const tiff::Stack t1 = tiff::read_tiff_stack(dir / "ctc" / "01" / "t001.tif");
+  EXPECT_EQ(t1.data[0], 101);
+  EXPECT_EQ(values_of(tiff::read_tiff_stack(dir / "ctc" / "01_GT" / "SEG" / "man_seg001.tif")),
+            (std::set<std::uint16_t>{0, 1, 2, 4}));
+}
+
+TEST(Export, CtcValidatorRejectsBrokenTables) {
+  filogen::testing::TempDir dir("filogen-ctc-bad");
+  const fs::path out = dir / "out";
+  write_run(out);
+  export_run({out, dir / "ctc", ExportFormat::ctc, false});
+  const fs::path table = dir / "ctc" / "01_GT" / "TRA" / "man_track.txt";
+  auto problems_with = [&](const std::string& text) {
+    std::ofstream(table) << text;
+    return validate_ctc(dir / "ctc");
+  };
+  EXPECT_TRUE(problems_with("1 0 2 0\n2 0 2 0\n3 0 0 0\n4 1 1 0\n5 2 2 3\n").empty());
+  EXPECT_FALSE(problems_with("1 0 2 0\n1 0 2 0\n3 0 0 0\n4 1 1 0\n5 2 2 3\n").empty());  // duplicate label, 2 unknown
+  EXPECT_FALSE(problems_with("1 0 2 0\n2 0 2 0\n3 0 0 0\n4 1 1 0\n5 2 2 1\n").empty());  // parent 1 ends after 5 begins
+  EXPECT_FALSE(problems_with("1 0 2 0\n2 0 2 0\n3 0 1 0\n4 1 1 0\n5 2 2 3\n").empty());  // 3 absent in frame 1
+  EXPECT_FALSE(problems_with("1 0 2 0\n2 0 2 0\n3 0 0 0\n4 1 2 0\n5 2 2 3\n").empty());  // 4 absent in frame 2
+  EXPECT_FALSE(problems_with("1 0 2 0\n2 0 2 0\n3 0 0 0\n5 2 2 3\n").empty());          // 4 in masks, not listed
+  EXPECT_FALSE(problems_with("1 0 2\n").empty());                                         // malformed line
+}
+
+TEST(Export, Bbbc046LayoutAndLabelCoding) {
+  filogen::testing::TempDir dir("filogen-bbbc");
+  const fs::path out = dir / "out";
+  write_run(out);
+  export_run({out, dir / "bbbc", ExportFormat::bbbc046, false});
+  for (std::int64_t s = 0; s < kFrames; ++s) {
+    const tiff::Stack img = tiff::read_tiff_stack(dir / "bbbc" / ("img_t" + frame_digits(s) + ".tif"));
+    const tiff::Stack mask = tiff::read_tiff_stack(dir / "bbbc" / ("mask_t" + frame_digits(s) + ".tif"));
+    EXPECT_EQ(img.shape, mask.shape);
+    expect_voxel_size(img);
+    expect_voxel_size(mask);
+    EXPECT_EQ(img.data[0], 100 + s);
+    for (std::uint16_t v : values_of(mask)) EXPECT_TRUE(v == 0 || v == 50 || v >= 100) << v;
+  }
+  EXPECT_EQ(values_of(tiff::read_tiff_stack(dir / "bbbc" / "mask_t002.tif")), (std::set<std::uint16_t>{0, 50, 100, 200}));
+}
+
+TEST(Export, RefusesAnIncompleteRunNamingTheMissingStep) {
+  filogen::testing::TempDir dir("filogen-incomplete");
+  const fs::path out = dir / "out";
+  write_run(out, false);
+  try {
+    export_run({out, dir / "ctc", ExportFormat::ctc, false});
+    FAIL() << "exported an incomplete run";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("step 1 texture"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "ctc"));
+  EXPECT_FALSE(fs::exists(out / "masks"));
+  // The command line: one line on stderr, exit code 3 (bad input).
+  const auto r = filogen::testing::run_command(std::string("'") + FILOGEN_BIN_DIR + "/filogen' export '" + out.string() +
+                                      "' --format ctc -o '" + (dir / "ctc").string() + "'");
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find("incomplete run: step 1 texture"), std::string::npos) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+}
+
+TEST(Export, RefusesANonEmptyFolderUnlessForcedAndBadFormats) {
+  filogen::testing::TempDir dir("filogen-nonempty");
+  const fs::path out = dir / "out";
+  write_run(out);
+  fs::create_directories(dir / "ctc");
+  std::ofstream(dir / "ctc" / "keep.txt") << "x";
+  EXPECT_THROW(export_run({out, dir / "ctc", ExportFormat::ctc, false}), UsageError);
+  export_run({out, dir / "ctc", ExportFormat::ctc, true});
+  EXPECT_TRUE(validate_ctc(dir / "ctc").empty());
+  EXPECT_TRUE(fs::exists(dir / "ctc" / "keep.txt"));
+  EXPECT_THROW(export_format_from_name("tiff"), UsageError);
+}
+
+}  // namespace
