@@ -76,7 +76,9 @@ void write_kind(const fs::path& file, FileKind kind, std::int64_t step, const st
     }
     for (const AttributeSpec& a : spec.attributes) {
       const auto it = attrs.find(spec.path + "@" + a.name);
-      w.write_attribute(spec.path, a.name, it != attrs.end() ? it->second : std::vector<double>(3, 1.0));
+      std::size_t n = 1;
+      for (auto e : a.shape) n *= static_cast<std::size_t>(e);
+      w.write_attribute(spec.path, a.name, it != attrs.end() ? it->second : std::vector<double>(n, 1.0));
     }
   }
   w.commit();
