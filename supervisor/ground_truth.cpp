@@ -104,7 +104,8 @@ void write_ground_truth(const fs::path& out) {
   fs::create_directories(out / "tracks");
 
   std::string tips = "filopodium,branch,parent_branch,frame,x_um,y_um,z_um\n";
-  std::string lengths = "filopodium,branch,frame,length_um\n";
+  std::string lengths = "filopodium,branch,frame,length_um,in_mask\n";
+  std::int64_t branch_frames = 0, missing_from_mask = 0;
   std::map<BranchKey, BranchHistory> history;
   std::map<std::int32_t, std::int32_t> previous_state;  // filopodium → state at the previous frame
   std::vector<std::tuple<std::int64_t, int, std::int32_t, std::int32_t, std::int32_t>> events;
@@ -134,6 +135,8 @@ void write_ground_truth(const fs::path& out) {
       if (!(phantom.voxel_size_um[a] > 0) || !(mask.voxel_size_um[a] > 0))
         throw InputError(fmt::format("step {}: voxel_size_um must be positive (texture.h5 and image.h5)", s));
     sample_labels(phantom, mask);
+    std::vector<char> in_mask(65536, 0);
+    for (std::uint16_t v : mask.data) in_mask[v] = 1;
     tiff::write_imagej_tiff(out / "masks" / ("mask_t" + frame_digits(s) + ".tif"), mask.data.data(), mask.shape,
                             mask.voxel_size_um);
 
@@ -183,7 +186,10 @@ void write_ground_truth(const fs::path& out) {
         events.emplace_back(s, key.second == 0 ? 0 : 1, key.first, key.second, b_par.data[b]);
       }
       h.last = s;
-      lengths += fmt::format("{},{},{},{}\n", key.first, key.second, s, num(b_len.data[b]));
+      const bool visible = in_mask[b_lab.data[b]] != 0;
+      ++branch_frames;
+      missing_from_mask += visible ? 0 : 1;
+      lengths += fmt::format("{},{},{},{},{}\n", key.first, key.second, s, num(b_len.data[b]), visible ? 1 : 0);
       const auto t = tip.find(key);
       if (t != tip.end()) {
         const double* p = &n_pos.data[3 * t->second];
@@ -219,6 +225,10 @@ void write_ground_truth(const fs::path& out) {
   write_file_atomically(out / "tracks" / "events.csv", ev);
   log::info("ground truth: {} masks in {}, {} branches in {}", frames, (out / "masks").string(), history.size(),
             (out / "tracks").string());
+  if (missing_from_mask > 0)
+    log::info("ground truth: {} of {} branch-frames have no voxel on the camera grid (thinner than a camera voxel; "
+              "lengths.csv in_mask = 0)",
+              missing_from_mask, branch_frames);
 }
 
 }  // namespace filogen::supervisor

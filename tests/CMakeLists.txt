@@ -23,9 +23,9 @@ filogen_add_tests(microscope filogen_microscope unit)
 filogen_add_tests(deformation filogen_deformation unit)
 filogen_add_tests(texture filogen_texture unit)
 filogen_add_tests(supervisor filogen_supervisor unit)
-# test_export also drives the `filogen` command line (exit code of a refused export).
+# test_export also drives the `filogen` command line (a refused export; the real pipeline in *Slow).
 target_compile_definitions(test_export PRIVATE FILOGEN_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
-add_dependencies(test_export filogen)
+add_dependencies(test_export filogen filogen-geometry filogen-deformation filogen-texture filogen-microscope)
 
 add_subdirectory(doubles)
 add_subdirectory(integration)

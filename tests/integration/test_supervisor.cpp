@@ -96,6 +96,10 @@ TEST_F(Supervisor, RunsEveryStepAndRecordsTheManifest) {
       EXPECT_TRUE(fs::exists(out() / rec["output"].get<std::string>())) << rec["output"];
     }
   }
+  // The completed run has its ground truth (docs/ground_truth.md).
+  for (const char* f : {"masks/mask_t000.tif", "masks/mask_t002.tif", "tracks/tips.csv", "tracks/lengths.csv",
+                        "tracks/lifetimes.csv", "tracks/events.csv"})
+    EXPECT_TRUE(fs::exists(out() / f)) << f;
   // Every file validates; the resolved parameters re-parse.
   const Result v = filogen("validate " + quote((out() / "steps/0002/texture.h5").string()) + " " +
                            quote((out() / "steps/0002/image.h5").string()));
@@ -236,6 +240,27 @@ TEST_F(Supervisor, RerunSwapsABinaryAndInvalidatesWhatDependsOnIt) {
   EXPECT_TRUE(manifest(out())["steps"][1]["modules"]["texture"]["rerun"].get<bool>());
   ASSERT_EQ(filogen("resume " + quote(out().string())).exit_code, 0);
   EXPECT_EQ(output_hashes(out()).size(), 12u);
+}
+
+TEST_F(Supervisor, ExportRefusesAnInterruptedRunAndAcceptsItResumed) {
+  const Result r = filogen(run_args(params()), "FILOGEN_FAKE_FAIL=texture:1:exit3");
+  ASSERT_EQ(r.exit_code, 10) << r.output;
+  EXPECT_FALSE(fs::exists(out() / "masks"));
+  const std::string args = "export " + quote(out().string()) + " --format ctc -o " + quote((dir_ / "ctc").string());
+  const Result e = filogen(args);
+  EXPECT_EQ(e.exit_code, 3) << e.output;
+  EXPECT_NE(e.output.find("incomplete run: step 1 texture"), std::string::npos) << e.output;
+  EXPECT_NE(e.output.find("filogen resume"), std::string::npos) << e.output;
+  ASSERT_EQ(filogen("resume " + quote(out().string())).exit_code, 0);
+  EXPECT_TRUE(fs::exists(out() / "tracks" / "lifetimes.csv"));
+  const Result ok = filogen(args);
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+  EXPECT_TRUE(fs::exists(dir_ / "ctc" / "01_GT" / "TRA" / "man_track.txt"));
+  EXPECT_TRUE(fs::exists(dir_ / "ctc" / "01" / "t002.tif"));
+  const Result again = filogen(args);
+  EXPECT_EQ(again.exit_code, 2) << again.output;  // non-empty without --force
+  EXPECT_EQ(filogen(args + " --force").exit_code, 0);
+  EXPECT_EQ(filogen("export " + quote(out().string()) + " --format png -o " + quote((dir_ / "x").string())).exit_code, 2);
 }
 
 TEST_F(Supervisor, RerunAndResumeRejectBadArguments) {

@@ -211,8 +211,9 @@ TEST(GroundTruth, WritesMasksOnTheCameraGridAndTracks) {
   EXPECT_NE(tips.find("1,1,0,1,2,2.1,1\n"), std::string::npos) << tips;
   EXPECT_NE(tips.find("2,0,-1,1,6,5,4.9\n"), std::string::npos) << tips;
   const std::string lengths = read_text(out / "tracks" / "lengths.csv");
-  EXPECT_NE(lengths.find("1,0,2,5\n"), std::string::npos) << lengths;
-  EXPECT_NE(lengths.find("1,1,1,0.5\n"), std::string::npos) << lengths;
+  EXPECT_NE(lengths.find("1,0,2,5,1\n"), std::string::npos) << lengths;
+  EXPECT_NE(lengths.find("1,1,1,0.5,1\n"), std::string::npos) << lengths;
+  EXPECT_NE(lengths.find("2,0,1,1.5,0\n"), std::string::npos) << lengths;  // listed, but no voxel in frame 1
   const std::string life = read_text(out / "tracks" / "lifetimes.csv");
   EXPECT_NE(life.find("1,0,-1,100,0,2,3,40,0\n"), std::string::npos) << life;
   EXPECT_NE(life.find("1,1,0,101,1,1,1,0,1\n"), std::string::npos) << life;
@@ -318,6 +319,47 @@ TEST(Export, RefusesANonEmptyFolderUnlessForcedAndBadFormats) {
   EXPECT_TRUE(validate_ctc(dir / "ctc").empty());
   EXPECT_TRUE(fs::exists(dir / "ctc" / "keep.txt"));
   EXPECT_THROW(export_format_from_name("tiff"), UsageError);
+}
+
+}  // namespace
+
+namespace {
+using namespace filogen;
+using namespace filogen::supervisor;
+namespace fs = std::filesystem;
+
+/// The real pipeline on examples/quick.toml, 3 frames (~2 s): run writes masks and tracks on the
+/// camera grid; both exports read back with the image's voxel size; the CTC export is valid.
+TEST(Export, RealPipelineRunAndExportsSlow) {
+  filogen::testing::TempDir dir("filogen-real");
+  const std::string bin = std::string("'") + FILOGEN_BIN_DIR + "/filogen' ";
+  const fs::path out = dir / "out";
+  auto r = filogen::testing::run_command(bin + "run '" FILOGEN_SOURCE_DIR "/examples/quick.toml' --frames 3 -o '" +
+                                         out.string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* f : {"tips.csv", "lengths.csv", "lifetimes.csv", "events.csv"})
+    EXPECT_TRUE(fs::exists(out / "tracks" / f)) << f;
+  for (std::int64_t s = 0; s < 3; ++s) {
+    const tiff::Stack img = tiff::read_tiff_stack(out / "images" / ("t" + frame_digits(s) + ".tif"));
+    const tiff::Stack mask = tiff::read_tiff_stack(out / "masks" / ("mask_t" + frame_digits(s) + ".tif"));
+    EXPECT_EQ(mask.shape, img.shape);
+    ASSERT_TRUE(mask.has_voxel_size());
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(mask.voxel_size_um[a], img.voxel_size_um[a], 1e-6);
+    const std::set<std::uint16_t> v(mask.data.begin(), mask.data.end());
+    EXPECT_TRUE(v.count(50)) << "no cell body in frame " << s;
+    for (std::uint16_t l : v) EXPECT_TRUE(l == 0 || l == 50 || l >= 100) << l;
+  }
+  r = filogen::testing::run_command(bin + "export '" + out.string() + "' --format ctc -o '" + (dir / "ctc").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& p : validate_ctc(dir / "ctc")) ADD_FAILURE() << p;
+  EXPECT_GE(read_man_track(dir / "ctc" / "01_GT" / "TRA" / "man_track.txt").size(), 2u);
+  r = filogen::testing::run_command(bin + "export '" + out.string() + "' --format bbbc046 -o '" +
+                                    (dir / "bbbc").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const tiff::Stack img = tiff::read_tiff_stack(dir / "bbbc" / "img_t002.tif");
+  const tiff::Stack ref = tiff::read_tiff_stack(out / "images" / "t002.tif");
+  EXPECT_EQ(img.data, ref.data);
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(img.voxel_size_um[a], ref.voxel_size_um[a], 1e-6);
 }
 
 }  // namespace
