@@ -359,6 +359,21 @@ void rerun(const fs::path& out, std::int64_t step, Module module, const std::opt
     if (it != runner.manifest().steps.end()) dropped += it->second.erase(m);
   }
   runner.manifest().save(manifest_path(out));
+  // The ground truth follows the changed output: rewritten when the run is still complete, removed
+  // otherwise (`resume` writes it again), so `export` never uses a stale one.
+  bool complete = true;
+  try {
+    completed_frames(out);
+  } catch (const InputError&) {
+    complete = false;
+  }
+  if (complete) {
+    write_ground_truth(out);
+  } else {
+    std::error_code ec;
+    fs::remove_all(out / "masks", ec);
+    fs::remove_all(out / "tracks", ec);
+  }
   if (dropped > 0)
     log::warn("{} later module outputs depended on it and are now out of date; `filogen resume {}` recomputes them",
               dropped, shell_quote(out.string()));

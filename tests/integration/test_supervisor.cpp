@@ -238,8 +238,11 @@ TEST_F(Supervisor, RerunSwapsABinaryAndInvalidatesWhatDependsOnIt) {
   EXPECT_EQ(after.count("2/microscope"), 0u);
   EXPECT_EQ(after.at("2/geometry"), before.at("2/geometry"));
   EXPECT_TRUE(manifest(out())["steps"][1]["modules"]["texture"]["rerun"].get<bool>());
+  EXPECT_FALSE(fs::exists(out() / "masks"));  // stale ground truth removed until resume
+  EXPECT_FALSE(fs::exists(out() / "tracks"));
   ASSERT_EQ(filogen("resume " + quote(out().string())).exit_code, 0);
   EXPECT_EQ(output_hashes(out()).size(), 12u);
+  EXPECT_TRUE(fs::exists(out() / "masks" / "mask_t002.tif"));
 }
 
 TEST_F(Supervisor, ExportRefusesAnInterruptedRunAndAcceptsItResumed) {
