@@ -29,7 +29,7 @@ ExportFormat export_format_from_name(const std::string& name) {
 
 namespace {
 
-fs::path mask_file(const fs::path& run, std::int64_t s) { return run / "masks" / ("mask_t" + frame_digits(s) + ".tif"); }
+fs::path mask_file(const fs::path& run, std::int64_t s) { return run / "masks" / numbered_tif("mask_t", s); }
 
 /// Writes steps/NNNN/image.h5:/image as an ImageJ stack with its voxel size.
 void write_image(const fs::path& run, std::int64_t s, const fs::path& file) {
@@ -78,9 +78,9 @@ std::set<std::uint16_t> labels_in(const std::vector<std::uint16_t>& data) {
 
 void export_bbbc046(const ExportOptions& o, std::int64_t frames) {
   for (std::int64_t s = 0; s < frames; ++s) {
-    write_image(o.run, s, o.dest / ("img_t" + frame_digits(s) + ".tif"));
+    write_image(o.run, s, o.dest / numbered_tif("img_t", s));
     const tiff::Stack mask = tiff::read_tiff_stack(mask_file(o.run, s));
-    tiff::write_imagej_tiff(o.dest / ("mask_t" + frame_digits(s) + ".tif"), mask.data.data(), mask.shape,
+    tiff::write_imagej_tiff(o.dest / numbered_tif("mask_t", s), mask.data.data(), mask.shape,
                             mask.voxel_size_um);
   }
 }
@@ -133,15 +133,15 @@ void export_ctc(const ExportOptions& o, std::int64_t frames) {
   fs::create_directories(o.dest / "01_GT" / "TRA");
   // Pass 2: relabel. SEG and TRA hold the same full masks (TRA markers = the whole object).
   for (std::int64_t s = 0; s < frames; ++s) {
-    write_image(o.run, s, o.dest / "01" / ("t" + frame_digits(s) + ".tif"));
+    write_image(o.run, s, o.dest / "01" / numbered_tif("t", s));
     std::vector<std::uint16_t> lut(65536, 0);
     for (const Run& r : runs)
       if (r.begin <= s && s <= r.end) lut[r.value] = static_cast<std::uint16_t>(r.label);
     tiff::Stack mask = tiff::read_tiff_stack(mask_file(o.run, s));
     for (auto& v : mask.data) v = lut[v];
-    tiff::write_imagej_tiff(o.dest / "01_GT" / "SEG" / ("man_seg" + frame_digits(s) + ".tif"), mask.data.data(),
+    tiff::write_imagej_tiff(o.dest / "01_GT" / "SEG" / numbered_tif("man_seg", s), mask.data.data(),
                             mask.shape, mask.voxel_size_um);
-    tiff::write_imagej_tiff(o.dest / "01_GT" / "TRA" / ("man_track" + frame_digits(s) + ".tif"), mask.data.data(),
+    tiff::write_imagej_tiff(o.dest / "01_GT" / "TRA" / numbered_tif("man_track", s), mask.data.data(),
                             mask.shape, mask.voxel_size_um);
   }
   write_file_atomically(o.dest / "01_GT" / "TRA" / "man_track.txt", man_track);
@@ -204,16 +204,16 @@ std::vector<std::string> validate_ctc(const fs::path& dir) {
                                      t.begin, t.parent, p->second.end));
   }
   std::int64_t frames = 0;
-  while (fs::exists(dir / "01" / ("t" + frame_digits(frames) + ".tif"))) ++frames;
+  while (fs::exists(dir / "01" / numbered_tif("t", frames))) ++frames;
   if (frames == 0) problems.push_back("01/t000.tif is missing");
   for (const CtcTrack& t : tracks)
     if (t.end >= frames)
       problems.push_back(fmt::format("track {} ends at frame {} but there are {} frames", t.label, t.end, frames));
   for (std::int64_t s = 0; s < frames; ++s) {
     try {
-      const tiff::Stack img = tiff::read_tiff_stack(dir / "01" / ("t" + frame_digits(s) + ".tif"));
-      const tiff::Stack seg = tiff::read_tiff_stack(dir / "01_GT" / "SEG" / ("man_seg" + frame_digits(s) + ".tif"));
-      const tiff::Stack tra = tiff::read_tiff_stack(dir / "01_GT" / "TRA" / ("man_track" + frame_digits(s) + ".tif"));
+      const tiff::Stack img = tiff::read_tiff_stack(dir / "01" / numbered_tif("t", s));
+      const tiff::Stack seg = tiff::read_tiff_stack(dir / "01_GT" / "SEG" / numbered_tif("man_seg", s));
+      const tiff::Stack tra = tiff::read_tiff_stack(dir / "01_GT" / "TRA" / numbered_tif("man_track", s));
       if (seg.shape != img.shape || tra.shape != img.shape)
         problems.push_back(fmt::format("frame {}: image, SEG and TRA shapes differ", s));
       const std::set<std::uint16_t> present = labels_in(tra.data);

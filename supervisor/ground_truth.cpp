@@ -22,6 +22,7 @@ namespace filogen::supervisor {
 namespace fs = std::filesystem;
 
 std::string frame_digits(std::int64_t frame) { return fmt::format("{:03}", frame); }
+std::string numbered_tif(const char* prefix, std::int64_t frame) { return fmt::format("{}{:03}.tif", prefix, frame); }
 
 void sample_labels(const LabelGrid& in, LabelGrid& out) {
   // Per axis: the input index whose cell holds the centre of each output index, −1 outside.
@@ -94,7 +95,7 @@ bool ground_truth_present(const fs::path& out, std::int64_t frames) {
   for (const char* f : {"tips.csv", "lengths.csv", "lifetimes.csv", "events.csv"})
     if (!fs::exists(out / "tracks" / f)) return false;
   for (std::int64_t s = 0; s < frames; ++s)
-    if (!fs::exists(out / "masks" / ("mask_t" + frame_digits(s) + ".tif"))) return false;
+    if (!fs::exists(out / "masks" / numbered_tif("mask_t", s))) return false;
   return true;
 }
 
@@ -137,7 +138,7 @@ void write_ground_truth(const fs::path& out) {
     sample_labels(phantom, mask);
     std::vector<char> in_mask(65536, 0);
     for (std::uint16_t v : mask.data) in_mask[v] = 1;
-    tiff::write_imagej_tiff(out / "masks" / ("mask_t" + frame_digits(s) + ".tif"), mask.data.data(), mask.shape,
+    tiff::write_imagej_tiff(out / "masks" / numbered_tif("mask_t", s), mask.data.data(), mask.shape,
                             mask.voxel_size_um);
 
     // Branches present at this frame (geometry) and their tips (deformed positions).

@@ -44,5 +44,7 @@ bool ground_truth_present(const std::filesystem::path& out, std::int64_t frames)
 
 /// Frame number with at least 3 digits ("007", "1234"), as in OUT/images/tNNN.tif.
 std::string frame_digits(std::int64_t frame);
+/// "<prefix><frame digits>.tif", e.g. numbered_tif("mask_t", 7) = "mask_t007.tif".
+std::string numbered_tif(const char* prefix, std::int64_t frame);
 
 }  // namespace filogen::supervisor

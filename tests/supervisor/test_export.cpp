@@ -277,8 +277,8 @@ TEST(Export, Bbbc046LayoutAndLabelCoding) {
   write_run(out);
   export_run({out, dir / "bbbc", ExportFormat::bbbc046, false});
   for (std::int64_t s = 0; s < kFrames; ++s) {
-    const tiff::Stack img = tiff::read_tiff_stack(dir / "bbbc" / ("img_t" + frame_digits(s) + ".tif"));
-    const tiff::Stack mask = tiff::read_tiff_stack(dir / "bbbc" / ("mask_t" + frame_digits(s) + ".tif"));
+    const tiff::Stack img = tiff::read_tiff_stack(dir / "bbbc" / numbered_tif("img_t", s));
+    const tiff::Stack mask = tiff::read_tiff_stack(dir / "bbbc" / numbered_tif("mask_t", s));
     EXPECT_EQ(img.shape, mask.shape);
     expect_voxel_size(img);
     expect_voxel_size(mask);
@@ -340,8 +340,8 @@ TEST(Export, RealPipelineRunAndExportsSlow) {
   for (const char* f : {"tips.csv", "lengths.csv", "lifetimes.csv", "events.csv"})
     EXPECT_TRUE(fs::exists(out / "tracks" / f)) << f;
   for (std::int64_t s = 0; s < 3; ++s) {
-    const tiff::Stack img = tiff::read_tiff_stack(out / "images" / ("t" + frame_digits(s) + ".tif"));
-    const tiff::Stack mask = tiff::read_tiff_stack(out / "masks" / ("mask_t" + frame_digits(s) + ".tif"));
+    const tiff::Stack img = tiff::read_tiff_stack(out / "images" / numbered_tif("t", s));
+    const tiff::Stack mask = tiff::read_tiff_stack(out / "masks" / numbered_tif("mask_t", s));
     EXPECT_EQ(mask.shape, img.shape);
     ASSERT_TRUE(mask.has_voxel_size());
     for (int a = 0; a < 3; ++a) EXPECT_NEAR(mask.voxel_size_um[a], img.voxel_size_um[a], 1e-6);
