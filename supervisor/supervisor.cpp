@@ -13,6 +13,7 @@
 #include "common/progress.h"
 #include "common/sha256.h"
 #include "common/version.h"
+#include "supervisor/ground_truth.h"
 #include "supervisor/manifest.h"
 #include "supervisor/process.h"
 
@@ -317,12 +318,15 @@ void run(const RunOptions& o) {
   Runner runner(o.out, o.verbose);
   runner.fresh_manifest();
   runner.run_all();
-  log::info("run complete: {} (images in {})", o.out.string(), (o.out / "images").string());
+  write_ground_truth(o.out);
+  log::info("run complete: {} (images in {}, ground truth in {} and {})", o.out.string(), (o.out / "images").string(),
+            (o.out / "masks").string(), (o.out / "tracks").string());
 }
 
 void resume(const fs::path& out, bool verbose) {
   Runner runner = open_run(out, verbose);
   runner.run_all();
+  write_ground_truth(out);
   log::info("run complete: {}", out.string());
 }
 
@@ -355,6 +359,21 @@ void rerun(const fs::path& out, std::int64_t step, Module module, const std::opt
     if (it != runner.manifest().steps.end()) dropped += it->second.erase(m);
   }
   runner.manifest().save(manifest_path(out));
+  // The ground truth follows the changed output: rewritten when the run is still complete, removed
+  // otherwise (`resume` writes it again), so `export` never uses a stale one.
+  bool complete = true;
+  try {
+    completed_frames(out);
+  } catch (const InputError&) {
+    complete = false;
+  }
+  if (complete) {
+    write_ground_truth(out);
+  } else {
+    std::error_code ec;
+    fs::remove_all(out / "masks", ec);
+    fs::remove_all(out / "tracks", ec);
+  }
   if (dropped > 0)
     log::warn("{} later module outputs depended on it and are now out of date; `filogen resume {}` recomputes them",
               dropped, shell_quote(out.string()));
