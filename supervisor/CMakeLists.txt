@@ -1,4 +1,4 @@
-add_library(filogen_supervisor STATIC export.cpp ground_truth.cpp manifest.cpp process.cpp supervisor.cpp)
-target_link_libraries(filogen_supervisor PUBLIC filogen_common PRIVATE nlohmann_json::nlohmann_json)
+add_library(filogen_supervisor STATIC export.cpp ground_truth.cpp manifest.cpp previews.cpp process.cpp supervisor.cpp)
+target_link_libraries(filogen_supervisor PUBLIC filogen_common PRIVATE nlohmann_json::nlohmann_json PNG::PNG)
 add_executable(filogen main.cpp)
 target_link_libraries(filogen PRIVATE filogen_supervisor CLI11::CLI11)

@@ -15,6 +15,7 @@
 #include "common/version.h"
 #include "supervisor/ground_truth.h"
 #include "supervisor/manifest.h"
+#include "supervisor/previews.h"
 #include "supervisor/process.h"
 
 namespace filogen::supervisor {
@@ -319,6 +320,7 @@ void run(const RunOptions& o) {
   runner.fresh_manifest();
   runner.run_all();
   write_ground_truth(o.out);
+  write_previews(o.out);
   log::info("run complete: {} (images in {}, ground truth in {} and {})", o.out.string(), (o.out / "images").string(),
             (o.out / "masks").string(), (o.out / "tracks").string());
 }
@@ -327,6 +329,7 @@ void resume(const fs::path& out, bool verbose) {
   Runner runner = open_run(out, verbose);
   runner.run_all();
   write_ground_truth(out);
+  write_previews(out);
   log::info("run complete: {}", out.string());
 }
 
@@ -369,10 +372,12 @@ void rerun(const fs::path& out, std::int64_t step, Module module, const std::opt
   }
   if (complete) {
     write_ground_truth(out);
+    write_previews(out);
   } else {
     std::error_code ec;
     fs::remove_all(out / "masks", ec);
     fs::remove_all(out / "tracks", ec);
+    fs::remove_all(out / "previews", ec);
   }
   if (dropped > 0)
     log::warn("{} later module outputs depended on it and are now out of date; `filogen resume {}` recomputes them",
