@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "common/error.h"
+#include "deformation_module/loads.h"
 #include "deformation_module/rotation.h"
 #include "deformation_module/sparse_cholesky.h"
 
@@ -52,23 +53,6 @@ constexpr double kNegligibleInertia = 1e-6;
 Eigen::VectorXd rotate_blocks(const Eigen::Matrix3d& R, Eigen::VectorXd v) {
   for (Eigen::Index i = 0; i < v.size(); i += 3) v.segment<3>(i) = R * v.segment<3>(i).eval();
   return v;
-}
-
-/// The rotation that best maps the reference configuration onto x about their weighted
-/// centroids (polar factor of Σ w (x − c)(x_ref − c_ref)ᵀ).
-Eigen::Matrix3d global_rotation(const Eigen::VectorXd& x, const Eigen::VectorXd& x_ref, const std::vector<double>& w) {
-  Eigen::Vector3d c = Eigen::Vector3d::Zero(), c_ref = Eigen::Vector3d::Zero();
-  double total = 0.0;
-  for (std::size_t i = 0; i < w.size(); ++i) {
-    c += w[i] * x.segment<3>(3 * i);
-    c_ref += w[i] * x_ref.segment<3>(3 * i);
-    total += w[i];
-  }
-  c /= total;
-  c_ref /= total;
-  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-  for (std::size_t i = 0; i < w.size(); ++i) M += w[i] * (x.segment<3>(3 * i) - c) * (x_ref.segment<3>(3 * i) - c_ref).transpose();
-  return nearest_rotation(M);
 }
 
 /// 6-vector violation δ = (r − q0, log(R_r R_q0ᵀ)).
@@ -119,11 +103,9 @@ CoupledSystem::CoupledSystem(const TetBody& body, Eigen::VectorXd x, Eigen::Vect
   s.filopodia = std::move(filopodia);
   s.settings = settings;
   const auto& vol = body.lumped_volume_um3();
-  double total = 0.0;
-  for (double w : vol) total += w;
+  const double total = body_volume_um3(body);
   // Stokes drag of the sphere of the body's volume, spread over the vertices by volume.
-  const double radius = std::cbrt(3.0 * total / (4.0 * M_PI));
-  const double stokes = 6.0 * M_PI * settings.viscosity_pn_s_per_um2 * radius;
+  const double stokes = 6.0 * M_PI * settings.viscosity_pn_s_per_um2 * equivalent_radius_um(body);
   const double density = body.material().density;
   s.body_mass.resize(3 * body.vertex_count());
   s.body_drag.resize(3 * body.vertex_count());
@@ -252,7 +234,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // factor's frame, A⁻¹ ≈ R_g A_ref⁻¹ R_gᵀ with R_g the body's best-fit rotation since then.
   // Without this the frozen matrix misses the turn of the weakly held rigid modes and the step
   // becomes unstable.
-  const Eigen::Matrix3d Rg = global_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
+  const Eigen::Matrix3d Rg = best_fit_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
   Eigen::VectorXd dv = scale * rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
   lap(s.times.body_factorization);
 
@@ -399,9 +381,7 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
   constexpr double kBeamRotationLimitRad = 0.5, kBeamStretchLimit = 0.05, kBodyDisplacementLimit = 0.05;
   constexpr double kSmallestStepFraction = 1.0 / 4096.0;
   Impl& s = *impl_;
-  double volume = 0.0;
-  for (double w : s.body.lumped_volume_um3()) volume += w;
-  const double body_limit_um = kBodyDisplacementLimit * std::cbrt(3.0 * volume / (4.0 * M_PI));
+  const double body_limit_um = kBodyDisplacementLimit * equivalent_radius_um(s.body);
   const double h_nominal = s.settings.step_s;
   IntegrationReport out;
   s.times = PhaseTimes{};

@@ -133,8 +133,8 @@ class CoupledSystem {
 
   /// Integrates over `duration_s` with internal steps of the nominal h (settings.step_s),
   /// shortened to end on the interval. Step-size control: a step is redone shorter when it
-  /// changed a beam element's deformational rotation by more than 0.2 rad or its stretch by more
-  /// than 2%, or moved a body vertex by more than 5% of the body's equivalent radius — the
+  /// changed a beam element's deformational rotation by more than 0.5 rad or its stretch by more
+  /// than 5%, or moved a body vertex by more than 5% of the body's equivalent radius — the
   /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
   /// out in one step, a fast turn). The indicators scale like h², so each next (or retried) step
   /// is sized for 0.8 of the limits, between ¼ and 4 times the last, never above the nominal h.

@@ -128,17 +128,6 @@ void check_bases(const std::vector<FilopodiumNodes>& filopodia, const TetBody& b
   }
 }
 
-Eigen::Vector3d centroid(const TetBody& body, const Eigen::VectorXd& x) {
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  double total = 0.0;
-  const auto& vol = body.lumped_volume_um3();
-  for (int i = 0; i < body.vertex_count(); ++i) {
-    c += vol[static_cast<std::size_t>(i)] * x.segment<3>(3 * i);
-    total += vol[static_cast<std::size_t>(i)];
-  }
-  return c / total;
-}
-
 struct Output {
   const TetBody* body;
   Eigen::VectorXd x, v;
@@ -160,7 +149,7 @@ void write_output(const ModuleInvocation& inv, const Output& o) {
   w.write("/cell/rest_vertices", rest, {nv, 3});
   w.write("/cell/velocities", v, {nv, 3});
   w.write("/cell/tetrahedra", tets, {tets.size() / 4, 4});
-  const Eigen::Vector3d c = centroid(body, o.x);
+  const Eigen::Vector3d c = volume_centroid(body, o.x);
   w.write("/cell/centroid", std::vector<double>{c.x(), c.y(), c.z()}, {3});
 
   std::vector<std::int64_t> id;
@@ -262,17 +251,14 @@ StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::
   const BodySurface surface = body_surface(body);
   const auto handle_ids = handle_vertices(body);
   // The handle's rest centroid and its current rigid pose.
-  Eigen::Vector3d rest_c = Eigen::Vector3d::Zero(), cur_c = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rest_c = Eigen::Vector3d::Zero();
+  std::vector<double> on_handle(static_cast<std::size_t>(body.vertex_count()), 0.0);
   for (auto i : handle_ids) {
     rest_c += body.rest_vertices()[static_cast<std::size_t>(i)];
-    cur_c += x0.segment<3>(3 * i);
+    on_handle[static_cast<std::size_t>(i)] = 1.0;
   }
   rest_c /= static_cast<double>(handle_ids.size());
-  cur_c /= static_cast<double>(handle_ids.size());
-  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-  for (auto i : handle_ids)
-    M += (x0.segment<3>(3 * i) - cur_c) * (body.rest_vertices()[static_cast<std::size_t>(i)] - rest_c).transpose();
-  const Eigen::Matrix3d R_start = nearest_rotation(M);
+  const Eigen::Matrix3d R_start = best_fit_rotation(x0, body.rest_positions(), on_handle);
   Handle handle;
   handle.vertices = handle_ids;
   handle.targets.resize(handle_ids.size());

@@ -167,15 +167,13 @@ BeamModel build_beam_model(const FilopodiumNodes& nodes, const std::unordered_ma
     // Walk up to the previous selected node; the nodes passed lie on this element.
     std::vector<std::size_t> inside;
     std::size_t a = static_cast<std::size_t>(nodes.parent[i]);
-    bool side_start = first_of_side_branch[i];
     while (!selected[a]) {
       inside.push_back(a);
-      side_start = first_of_side_branch[a];
       a = static_cast<std::size_t>(nodes.parent[a]);
     }
     // The element's first tree node (child of `a` on this path) tells whether it starts a side branch.
     const std::size_t first = inside.empty() ? i : inside.back();
-    side_start = first_of_side_branch[first];
+    const bool side_start = first_of_side_branch[first];
     BeamElement e;
     e.a = model.beam_node[a];
     e.b = model.beam_node[i];

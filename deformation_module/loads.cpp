@@ -12,28 +12,20 @@
 #include "common/rng.h"
 
 namespace filogen::deformation {
-namespace {
-
-double body_volume(const TetBody& body) {
+double body_volume_um3(const TetBody& body) {
   double v = 0.0;
   for (double w : body.lumped_volume_um3()) v += w;
   return v;
 }
 
-Eigen::Vector3d rest_centroid(const TetBody& body) {
+double equivalent_radius_um(const TetBody& body) { return std::cbrt(3.0 * body_volume_um3(body) / (4.0 * M_PI)); }
+
+Eigen::Vector3d volume_centroid(const TetBody& body, const Eigen::VectorXd& x) {
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   const auto& vol = body.lumped_volume_um3();
-  double total = 0.0;
-  for (int i = 0; i < body.vertex_count(); ++i) {
-    c += vol[i] * body.rest_vertices()[i];
-    total += vol[i];
-  }
-  return c / total;
+  for (std::size_t i = 0; i < vol.size(); ++i) c += vol[i] * x.segment<3>(3 * static_cast<Eigen::Index>(i));
+  return c / body_volume_um3(body);
 }
-
-double equivalent_radius(const TetBody& body) { return std::cbrt(3.0 * body_volume(body) / (4.0 * M_PI)); }
-
-}  // namespace
 
 BodySurface body_surface(const TetBody& body) {
   // A face is on the boundary when exactly one tetrahedron has it.
@@ -70,7 +62,7 @@ double PressureField::at(const Eigen::Vector3d& X) const {
 PressureField draw_pressure_field(const TetBody& body, const BodySurface& surface, double magnitude,
                                   std::uint64_t seed, std::int64_t step, int bump_count) {
   PressureField f;
-  f.width_um = 0.35 * equivalent_radius(body);
+  f.width_um = 0.35 * equivalent_radius_um(body);
   if (surface.vertices.empty() || magnitude == 0.0) return f;
   Rng rng(seed, "deformation.pressure", static_cast<std::uint64_t>(step), 0);
   for (int k = 0; k < bump_count; ++k) {
@@ -167,8 +159,8 @@ Eigen::Vector3d step_rotation(double gamma, std::uint64_t seed, std::int64_t ste
 }
 
 std::vector<std::int32_t> handle_vertices(const TetBody& body) {
-  const Eigen::Vector3d c = rest_centroid(body);
-  const double radius = 0.3 * equivalent_radius(body);
+  const Eigen::Vector3d c = volume_centroid(body, body.rest_positions());
+  const double radius = 0.3 * equivalent_radius_um(body);
   std::vector<std::pair<double, std::int32_t>> d;
   for (int i = 0; i < body.vertex_count(); ++i) d.emplace_back((body.rest_vertices()[i] - c).norm(), i);
   std::sort(d.begin(), d.end());
@@ -180,7 +172,7 @@ std::vector<std::int32_t> handle_vertices(const TetBody& body) {
 }
 
 double handle_stiffness_pn_per_um(const TetBody& body) {
-  return 10.0 * body.material().young_modulus_pn_per_um2 * equivalent_radius(body);
+  return 10.0 * body.material().young_modulus_pn_per_um2 * equivalent_radius_um(body);
 }
 
 }  // namespace filogen::deformation

@@ -13,6 +13,12 @@
 
 namespace filogen::deformation {
 
+/// The body's rest volume [µm³], the radius R_eq of the sphere of that volume [µm], and the
+/// volume-weighted centroid of positions x (stacked, 3n) with the lumped vertex volumes.
+double body_volume_um3(const TetBody& body);
+double equivalent_radius_um(const TetBody& body);
+Eigen::Vector3d volume_centroid(const TetBody& body, const Eigen::VectorXd& x);
+
 /// Boundary triangles of the body, oriented outwards (each face belongs to one tetrahedron).
 struct BodySurface {
   std::vector<std::array<std::int32_t, 3>> faces;

@@ -73,4 +73,23 @@ Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& M) {
   return U * V.transpose();
 }
 
+Eigen::Matrix3d best_fit_rotation(const Eigen::VectorXd& x, const Eigen::VectorXd& x_ref, const std::vector<double>& w) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero(), c_ref = Eigen::Vector3d::Zero();
+  double total = 0.0;
+  for (std::size_t i = 0; i < w.size(); ++i) {
+    const auto k = 3 * static_cast<Eigen::Index>(i);
+    c += w[i] * x.segment<3>(k);
+    c_ref += w[i] * x_ref.segment<3>(k);
+    total += w[i];
+  }
+  c /= total;
+  c_ref /= total;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < w.size(); ++i) {
+    const auto k = 3 * static_cast<Eigen::Index>(i);
+    if (w[i] != 0.0) M += w[i] * (x.segment<3>(k) - c) * (x_ref.segment<3>(k) - c_ref).transpose();
+  }
+  return nearest_rotation(M);
+}
+
 }  // namespace filogen::deformation

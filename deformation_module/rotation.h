@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <array>
+#include <vector>
 
 namespace filogen::deformation {
 
@@ -28,6 +29,9 @@ Eigen::Matrix3d rotation_between(const Eigen::Vector3d& from, const Eigen::Vecto
 Eigen::Matrix3d frame_from_direction(const Eigen::Vector3d& e1, const Eigen::Vector3d& hint = Eigen::Vector3d::UnitZ());
 /// Nearest rotation to M (polar factor; M must have det > 0).
 Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& M);
+/// The rotation that best maps the points x_ref onto x (both stacked, 3n) about their centroids
+/// weighted by w (n weights, zeros allowed): the polar factor of Σ w (x − c)(x_ref − c_ref)ᵀ.
+Eigen::Matrix3d best_fit_rotation(const Eigen::VectorXd& x, const Eigen::VectorXd& x_ref, const std::vector<double>& w);
 
 inline std::array<double, 4> to_wxyz(const Eigen::Matrix3d& R) {
   Eigen::Quaterniond q(R);
