@@ -6,12 +6,14 @@
 #include <algorithm>
 #include <cstring>
 #include <map>
+#include <set>
 #include <mutex>
 #include <stdexcept>
 
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/h5_detail.h"
+#include "common/text.h"
 
 namespace filogen::h5 {
 namespace detail {
@@ -371,14 +373,25 @@ struct Reader::Impl {
   Handle file;
   /// Uncompressed datasets read whole during validation, handed out (moved) by the first read<T>().
   std::map<std::string, detail::Buffer> retained;
+  /// The datasets the caller said it reads (empty: all); read<T>() refuses the others, whose
+  /// values were not checked.
+  std::set<std::string> used;
 };
 
-Reader::Reader(const std::filesystem::path& file, FileKind kind) : impl_(std::make_unique<Impl>()) {
+Reader::Reader(const std::filesystem::path& file, FileKind kind) : Reader(file, kind, std::vector<std::string>{}) {}
+
+Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used)
+    : impl_(std::make_unique<Impl>()) {
   detail::silence_library_errors();
   impl_->path = file;
   impl_->kind = kind;
+  for (const std::string& path : used)
+    if (!schema(kind).find(path))
+      throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
+  impl_->used.insert(used.begin(), used.end());
   detail::ValueSource values;
   values.retain = &impl_->retained;
+  if (!used.empty()) values.values_of = &impl_->used;
   impl_->summary = detail::validate_file(file, kind, values);
   impl_->file = Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) throw InputError(fmt::format("{}: cannot open the HDF5 file", file.string()));
@@ -406,6 +419,9 @@ Array<T> Reader::read(const std::string& path) const {
   if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
+  if (!impl_->used.empty() && !impl_->used.count(path))
+    throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", impl_->path.string(),
+                                       join({impl_->used.begin(), impl_->used.end()}, ", ")));
   if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
     Array<T> out;
     out.data = std::move(std::get<std::vector<T>>(kept->second));
@@ -435,7 +451,6 @@ template Array<std::uint32_t> Reader::read(const std::string&) const;
 template Array<std::uint16_t> Reader::read(const std::string&) const;
 template Array<std::uint8_t> Reader::read(const std::string&) const;
 
-void Reader::release_kept() const { impl_->retained.clear(); }
 
 std::vector<double> Reader::attribute(const std::string& dataset, const std::string& name) const {
   Handle ds(H5Oopen(impl_->file.get(), dataset.c_str(), H5P_DEFAULT), H5Oclose);

@@ -79,6 +79,12 @@ class Reader {
   /// they are not read twice; compressed images are scanned slab by slab and read again on
   /// demand (memory stays bounded). Throws InputError.
   Reader(const std::filesystem::path& file, FileKind kind);
+  /// Opens `file` for a caller that reads only the datasets `used`: every dataset gets the
+  /// structural checks, but only those in `used` have their values read, checked and kept (the
+  /// compressed ones too), so nothing is read that the caller does not need — e.g. the
+  /// microscope reads /phantom, not the particles of a texture.h5. Reading a dataset not in
+  /// `used` later gives its values unchecked. Throws InputError.
+  Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used);
   ~Reader();
   Reader(Reader&&) noexcept;
 
@@ -91,10 +97,6 @@ class Reader {
   /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>
   Array<T> read(const std::string& path) const;
-  /// Frees the datasets validation kept that read<T>() has not handed out yet (a later read of
-  /// one reads the file). For a caller that reads only some of them, e.g. the microscope, which
-  /// reads /phantom from a texture.h5 that also holds 51 MB of particles.
-  void release_kept() const;
   /// A float64 vector attribute of a dataset.
   std::vector<double> attribute(const std::string& dataset, const std::string& name) const;
 

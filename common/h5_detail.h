@@ -10,6 +10,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <set>
 #include <optional>
 #include <string>
 #include <type_traits>
@@ -129,6 +130,10 @@ struct ValueSource {
   /// by path, so h5::Reader hands it out without reading it a second time. Compressed datasets
   /// (the images) are scanned slab by slab and not kept: memory stays bounded.
   std::map<std::string, Buffer>* retain = nullptr;
+  /// When set, only the datasets listed have their values read and checked, and with `retain`
+  /// they are kept whole, compressed ones too (the caller reads them next); the others get every
+  /// structural check (dtype, shape, dimensions, attributes) but their values are not read.
+  const std::set<std::string>* values_of = nullptr;
 };
 /// validate_file() with the values taken from `values` (same checks, same messages).
 FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind, const ValueSource& values);

@@ -50,6 +50,9 @@ struct InputSpec {
   FileKind kind;
   int step_offset;
   std::string meaning;
+  /// The datasets the module reads from this input (their values are validated and kept); the
+  /// others get the structural checks only. Empty: all of them.
+  std::vector<std::string> uses = {};
 };
 /// The inputs of `m` when producing step 0 (`init`) or a later step.
 const std::vector<InputSpec>& module_inputs(Module m, bool init);

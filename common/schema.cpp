@@ -221,7 +221,8 @@ class Validator {
       if (info->second != expected)
         fail(fmt::format("attribute '{}' of {} has {} values, expected {}", a.name, spec.path, info->second, expected));
     }
-    if (spec.dtype != Dtype::string) scan_values(ds.get(), spec, ds_summary);
+    if (spec.dtype != Dtype::string && (!values_.values_of || values_.values_of->count(spec.path)))
+      scan_values(ds.get(), spec, ds_summary);
     summary.datasets.push_back(std::move(ds_summary));
   }
 
@@ -262,7 +263,8 @@ class Validator {
       hsize_t count = 1;
       for (hsize_t d : dims) count *= d;
       if (count == 0) return true;
-      if ((values_.retain && !spec.compress) || dims.empty()) {
+      const bool keep = values_.retain && (!spec.compress || values_.values_of);
+      if (keep || dims.empty()) {
         std::vector<T> all(count);
         if (H5Dread(ds, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, all.data()) < 0) return false;
         r = h5::detail::value_range(all.data(), all.size());

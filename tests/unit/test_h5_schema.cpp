@@ -1056,13 +1056,33 @@ TEST(Validate, RangeOfALargeImageSpansItsSlabs) {
   EXPECT_EQ(*s.datasets[0].max, 60000.0);
 }
 
-TEST(H5Reader, ReleasedDatasetsAreReadFromTheFile) {
+TEST(H5Reader, ACallerThatReadsSomeDatasetsGetsThemCheckedAndNotTheOthers) {
   TempDir dir;
-  const fs::path file = make_valid_file(dir.path(), FileKind::deformation);
-  h5::Reader r(file, FileKind::deformation);
-  r.release_kept();
-  const DatasetSpec& v = *schema(FileKind::deformation).find("/cell/vertices");
-  const auto a = r.read<double>(v.path);
-  EXPECT_EQ(a.shape, shape_of(v, kDim));
-  EXPECT_EQ(a.data, contents<double>(v, kDim));
+  const fs::path file = make_valid_file(dir.path(), FileKind::texture);
+  std::vector<float> v(kDim * 3, 1.0f);
+  v[0] = std::numeric_limits<float>::infinity();
+  RawFile::open(file).overwrite<float>("/particles/body/position", v);
+  // The microscope reads /phantom only: bad particle values cannot reach its output.
+  h5::Reader r(file, FileKind::texture, {"/phantom"});
+  const DatasetSpec& phantom = *schema(FileKind::texture).find("/phantom");
+  EXPECT_EQ(r.read<std::uint32_t>(phantom.path).data, contents<std::uint32_t>(phantom, kDim));
+  EXPECT_THROW(r.read<float>("/particles/body/position"), std::logic_error);  // its values were not checked
+  // A caller that reads the particles gets the error, and so does one that reads everything.
+  try {
+    h5::Reader bad(file, FileKind::texture, {"/phantom", "/particles/body/position"});
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "dataset /particles/body/position holds NaN or infinite values");
+  }
+  EXPECT_CONTAINS(input_error(file, FileKind::texture), "dataset /particles/body/position holds NaN or infinite values");
+  // The structure of the unread datasets is still checked.
+  fs::create_directories(dir.path() / "other");
+  const fs::path other = make_valid_file(dir.path() / "other", FileKind::texture);
+  RawFile::open(other).remove("/particles/body/position");
+  try {
+    h5::Reader missing(other, FileKind::texture, {"/phantom"});
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "dataset /particles/body/position is missing");
+  }
 }
