@@ -86,7 +86,11 @@ double Rng::exponential() { return -std::log(1.0 - uniform()); }
 std::int64_t Rng::poisson(double mean) {
   if (!(mean > 0.0)) return 0;
   if (mean < 10.0) {
-    const double limit = std::exp(-mean);
+    if (mean != small_mean_) {  // repeated means (e.g. a camera's dark background) reuse e^−mean
+      small_mean_ = mean;
+      small_limit_ = std::exp(-mean);
+    }
+    const double limit = small_limit_;
     std::int64_t k = 0;
     double product = uniform();
     while (product > limit) {

@@ -47,6 +47,7 @@ class Rng {
   std::array<std::uint64_t, 4> s_{};
   double spare_ = 0.0;
   bool has_spare_ = false;
+  double small_mean_ = -1.0, small_limit_ = 0.0;  ///< poisson(): the last mean below 10 and e^−mean
 };
 
 }  // namespace filogen
