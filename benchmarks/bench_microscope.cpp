@@ -2,9 +2,10 @@
 // filogen-bench-microscope: wall time per frame of the virtual microscope (issue #6).
 //
 // For each preset it builds a phantom the size the texture module makes for that cell (the body
-// ellipsoid of [cell] plus filopodia reaching `--filopodia-um` beyond it plus [texture] margin_um,
-// at the preset's phantom voxel size), filled with particles in a cortical shell and along a few
-// filopodia, and prints:
+// ellipsoid of [cell] and its initial filopodia plus [texture] margin_um plus reach_xy_um /
+// reach_z_um, texture_module/frame.h,
+// at the preset's phantom voxel size), filled with particles in a cortical shell and along 8
+// filopodia reaching 2 µm (overexpressing) or 6 µm (phospho-defective) beyond the body, and prints:
 //   - PSF computation time, the PSF's size, and the relative L2 error of the image made with the
 //     Gaussian approximation against the one made with the preset's full model;
 //   - the microscope's time per frame (PSF, blur cropped to signal + PSF support, integration onto
@@ -15,21 +16,29 @@
 //     (microscope/cache.h); HDF5 input and output are not included;
 //   - on the same volume, the time of one plain full-volume FFT convolution with estimated plans
 //     (the physical limit), and our blur's ratio to it;
-//   - the Gaussian approximation's time per frame and its image error against the full model.
+//   - the Gaussian approximation's time per frame and its image error against the full model;
+//   - the module itself as the supervisor runs it, in process (argument parsing, validation of the
+//     texture.h5 input, which also holds the preset's ~1.6 M body particles, imaging, writing
+//     image.h5 and the TIFF atomically with fsync): the first frame fills OUT/cache, the next read it.
 // Usage: filogen-bench-microscope [--threads T] [--frames F]
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <thread>
 
+#include "common/h5.h"
 #include "common/huge_pages.h"
+#include "common/module_contract.h"
 #include "common/params.h"
 #include "common/rng.h"
+#include "common/sha256.h"
 #include "microscope/cache.h"
 #include "microscope/imaging.h"
+#include "microscope/microscope.h"
 #include "microscope/psf.h"
 
 using namespace filogen;
@@ -39,15 +48,17 @@ namespace {
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-Volume synthetic_phantom(const Params& p, double filopodia_um, std::uint64_t seed) {
+Volume synthetic_phantom(const Params& p, double initial_filopodia_um, double filopodia_um, std::uint64_t seed) {
   const double a = p.cell.radius_um * std::sqrt(p.cell.elongation), b = p.cell.radius_um / std::sqrt(p.cell.elongation);
   const double c = p.cell.radius_um * p.cell.flattening;
   const double m = p.texture.margin_um, d = p.texture.voxel_size_um;
   Volume v;
   v.voxel_size_um = {d, d, d};
-  v.shape = {static_cast<std::int64_t>(std::ceil((2 * c + 2 * m) / d)),
-             static_cast<std::int64_t>(std::ceil((2 * (b + filopodia_um) + 2 * m) / d)),
-             static_cast<std::int64_t>(std::ceil((2 * (a + filopodia_um) + 2 * m) / d))};
+  // The texture module's field of view (texture_module/frame.h): the body's half extent plus
+  // margin_um plus the reach left for the filopodia, per axis.
+  auto voxels = [&](double half_um) { return 2 * static_cast<std::int64_t>(std::ceil(half_um / d)) + 1; };
+  v.shape = {voxels(c + m + p.texture.reach_z_um), voxels(b + initial_filopodia_um + m + p.texture.reach_xy_um),
+             voxels(a + initial_filopodia_um + m + p.texture.reach_xy_um)};
   for (std::size_t i = 0; i < 3; ++i) v.origin_um[i] = -0.5 * (v.shape[i] - 1) * d;
   v.data.assign(static_cast<std::size_t>(v.size()), 0.0f);
   Rng rng(seed, "bench-microscope", 0, 0);
@@ -90,8 +101,63 @@ double relative_l2(const Volume& a, const Volume& b) {
   return std::sqrt(num / den);
 }
 
-Volume camera_signal(const Volume& blurred, const Params& p) {
-  Volume image = output_grid(blurred, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
+/// `phantom` as a texture.h5 of `step` (counts = intensity / Q), with `body_particles` particles
+/// in a mesh of 16464 tetrahedra, as the texture module writes for the presets.
+void write_texture(const std::filesystem::path& file, const Volume& phantom, const Params& p, std::int64_t step,
+                   const std::string& params_sha, std::size_t body_particles) {
+  h5::Provenance prov;
+  prov.module = "filogen-bench-microscope";
+  prov.step = step;
+  prov.delta_t_s = p.run.delta_t_s;
+  prov.params_sha256 = params_sha;
+  h5::Writer w(file, FileKind::texture, prov);
+  const std::vector<std::size_t> shape = {static_cast<std::size_t>(phantom.shape[0]), static_cast<std::size_t>(phantom.shape[1]),
+                                          static_cast<std::size_t>(phantom.shape[2])};
+  std::vector<std::uint32_t> counts(phantom.data.size());
+  std::vector<std::uint16_t> labels(phantom.data.size());
+  for (std::size_t i = 0; i < counts.size(); ++i) {
+    counts[i] = static_cast<std::uint32_t>(std::lround(phantom.data[i] / p.texture.quantization));
+    labels[i] = counts[i] > 0 ? 50 : 0;
+  }
+  const std::vector<double> voxel(phantom.voxel_size_um.begin(), phantom.voxel_size_um.end());
+  const std::vector<double> origin(phantom.origin_um.begin(), phantom.origin_um.end());
+  w.write("/phantom", counts, shape);
+  w.write_attribute("/phantom", "voxel_size_um", voxel);
+  w.write_attribute("/phantom", "origin_um", origin);
+  w.write_attribute("/phantom", "quantization", {p.texture.quantization});
+  w.write("/labels", labels, shape);
+  w.write_attribute("/labels", "voxel_size_um", voxel);
+  w.write_attribute("/labels", "origin_um", origin);
+  Rng rng(1, "bench-microscope-particles", 0, 0);
+  std::vector<float> position(3 * body_particles), barycentric(4 * body_particles, 0.25f);
+  std::vector<std::int32_t> tetrahedron(body_particles);
+  for (std::size_t i = 0; i < body_particles; ++i) {
+    for (int a = 0; a < 3; ++a) position[3 * i + a] = static_cast<float>(rng.uniform(-5.0, 5.0));
+    tetrahedron[i] = static_cast<std::int32_t>(rng.below(16464));
+  }
+  w.write("/particles/body/position", position, {body_particles, 3});
+  w.write("/particles/body/tetrahedron", tetrahedron, {body_particles});
+  w.write("/particles/body/barycentric", barycentric, {body_particles, 4});
+  w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
+  w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
+  w.commit();
+}
+
+/// Wall time of one microscope invocation (argument parsing and input validation included), in process.
+double time_module(const std::vector<std::string>& args) {
+  std::vector<std::string> all = {"filogen-microscope"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  const double t0 = now_s();
+  const auto inv = parse_module_command_line(Module::microscope, microscope::summary, static_cast<int>(argv.size()), argv.data());
+  microscope::run(*inv);
+  return now_s() - t0;
+}
+
+/// The expected camera signal of `blurred` (blur()'s box of `phantom`).
+Volume camera_signal(const Volume& blurred, const Volume& phantom, const Params& p) {
+  Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
   integrate_onto(blurred, image);
   apply_illumination(image, p.microscope.illumination_falloff);
   return image;
@@ -110,16 +176,17 @@ int main(int argc, char** argv) {
   struct Preset {
     const char* name;
     double paper_s;     // Table II, microscope time per frame
-    double filopodia_um;
+    double initial_filopodia_um;  // initial_length_um: the step-0 field of view holds them
+    double filopodia_um;          // drawn in the phantom
   };
-  const Preset presets[] = {{"overexpressing", 12.0, 2.0}, {"phospho_defective", 36.0, 6.0}};
+  const Preset presets[] = {{"overexpressing", 12.0, 0.0, 2.0}, {"phospho_defective", 36.0, 3.5, 6.0}};
   fmt::print("filogen-bench-microscope: {} threads\n", threads);
   const auto cache = std::filesystem::temp_directory_path() / "filogen-bench-microscope";
   std::filesystem::remove_all(cache);
   std::filesystem::create_directories(cache);
   for (const Preset& preset : presets) {
     Params p = load_params(std::string(FILOGEN_SOURCE_DIR) + "/examples/" + preset.name + ".toml");
-    const Volume phantom = synthetic_phantom(p, preset.filopodia_um, 1);
+    const Volume phantom = synthetic_phantom(p, preset.initial_filopodia_um, preset.filopodia_um, 1);
     fmt::print("\n== {}: phantom {} × {} × {} voxels of {} µm ({:.1f} M), {} {} PSF\n", preset.name, phantom.shape[0],
                phantom.shape[1], phantom.shape[2], phantom.voxel_size_um[0], phantom.size() / 1e6, p.microscope.mode,
                p.microscope.psf);
@@ -134,6 +201,13 @@ int main(int argc, char** argv) {
     const double t_gpsf = now_s() - t0;
     fmt::print("PSF: {} × {} × {} in {:.3f} s (Gaussian approximation: {} × {} × {} in {:.4f} s)\n", psf.shape[0],
                psf.shape[1], psf.shape[2], t_psf, gpsf.shape[0], gpsf.shape[1], gpsf.shape[2], t_gpsf);
+    const BlurRegion region = blur_region(phantom, psf.shape);
+    fmt::print("blur: signal + PSF reach {} × {} × {}, FFT grid {} × {} × {} (the plain linear convolution's: {} × {} × {})\n",
+               region.box.shape()[0], region.box.shape()[1], region.box.shape()[2],
+               FftConvolver::fast_size(region.period[0]), FftConvolver::fast_size(region.period[1]),
+               FftConvolver::fast_size(region.period[2]), FftConvolver::fast_size(phantom.shape[0] + psf.shape[0] - 1),
+               FftConvolver::fast_size(phantom.shape[1] + psf.shape[1] - 1),
+               FftConvolver::fast_size(phantom.shape[2] + psf.shape[2] - 1));
 
     std::filesystem::remove_all(cache);
     std::filesystem::create_directories(cache);
@@ -146,7 +220,7 @@ int main(int argc, char** argv) {
       const double t_frame_psf = now_s() - t0;
       const Volume blurred = blur(phantom, frame_psf, threads, cache, measure);
       const double t_blur = now_s() - t0 - t_frame_psf;
-      const Volume signal = camera_signal(blurred, p);
+      const Volume signal = camera_signal(blurred, phantom, p);
       const auto counts = expose(signal, p.camera, 1, static_cast<std::uint64_t>(f), threads);
       const double t_frame = now_s() - t0;
       const char* what = !measure ? "estimated plans" : f == frames ? "measure: planning, wisdom saved" : "measure: wisdom loaded";
@@ -168,7 +242,7 @@ int main(int argc, char** argv) {
                    full.padded_shape()[0], full.padded_shape()[1], full.padded_shape()[2], t_full, t_full_from_scratch,
                    t_blur / t_full, t_blur / t_full_from_scratch);
         t0 = now_s();
-        const Volume gsignal = camera_signal(blur(phantom, gpsf, threads, std::nullopt), p);
+        const Volume gsignal = camera_signal(blur(phantom, gpsf, threads, std::nullopt), phantom, p);
         const auto gcounts = expose(gsignal, p.camera, 1, 0, threads);
         const double t_gauss = now_s() - t0;
         fmt::print("Gaussian approximation (separable, direct): {:.3f} s per frame = {:.0f}x faster than Table II; "
@@ -178,6 +252,31 @@ int main(int argc, char** argv) {
         (void)counts;
       }
     }
+    // The module, in process, on texture.h5 files of this phantom.
+    const auto run_dir = std::filesystem::temp_directory_path() / "filogen-bench-microscope-run";
+    std::filesystem::remove_all(run_dir);
+    std::filesystem::create_directories(run_dir / "cache");
+    const std::filesystem::path params_file =
+        std::filesystem::path(FILOGEN_SOURCE_DIR) / "examples" / (std::string(preset.name) + ".toml");
+    const std::string sha = sha256_file(params_file);
+    constexpr std::size_t kPresetBodyParticles = 1600000;  // docs/benchmarks/texture.txt
+    std::vector<double> module_frames;
+    for (int f = 1; f <= frames; ++f) {
+      const auto texture = run_dir / fmt::format("texture{}.h5", f);
+      write_texture(texture, phantom, p, f, sha, kPresetBodyParticles);
+      module_frames.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(f), "--texture",
+                                           texture.string(), "--out", (run_dir / "image.h5").string(), "--tiff",
+                                           (run_dir / "t.tif").string(), "--cache-dir", (run_dir / "cache").string(),
+                                           "--log-level", "warn"}));
+    }
+    std::string list;
+    for (double t : module_frames) list += fmt::format(" {:.3f}", t);
+    const double later = frames > 1 ? *std::min_element(module_frames.begin() + 1, module_frames.end()) : module_frames[0];
+    fmt::print("module (parse + validate texture.h5 of {:.0f} MB + image + write image.h5 and TIFF, in process), per "
+               "frame:{} s; caches read: best {:.3f} s = {:.0f}x faster than Table II's {} s\n",
+               static_cast<double>(std::filesystem::file_size(run_dir / "texture1.h5")) / 1e6, list, later,
+               preset.paper_s / later, preset.paper_s);
+    std::filesystem::remove_all(run_dir);
   }
   std::filesystem::remove_all(cache);
   return 0;

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <vector>
@@ -99,8 +100,14 @@ std::string kernel_key(const Psf& psf, const std::array<std::int64_t, 3>& padded
   return h.hex_digest();
 }
 
+namespace {
+fs::path kernel_file(const fs::path& cache_dir, const std::string& key) {
+  return cache_dir / fmt::format("kernel-{}.bin", key.substr(0, 16));
+}
+}  // namespace
+
 bool read_kernel(const fs::path& cache_dir, const std::string& key, float* spectrum, std::size_t count) {
-  const fs::path file = cache_dir / "kernel.bin";
+  const fs::path file = kernel_file(cache_dir, key);
   std::ifstream in(file, std::ios::binary);
   if (!in) return false;
   char magic[sizeof(kKernelMagic)];
@@ -111,7 +118,10 @@ bool read_kernel(const fs::path& cache_dir, const std::string& key, float* spect
   in.read(reinterpret_cast<char*>(&stored_count), sizeof(stored_count));
   if (!in || std::memcmp(magic, kKernelMagic, sizeof(magic)) != 0 || stored != key || stored_count != count) return false;
   in.read(reinterpret_cast<char*>(spectrum), static_cast<std::streamsize>(2 * count * sizeof(float)));
-  return in && in.peek() == std::char_traits<char>::eof();
+  if (!in || in.peek() != std::char_traits<char>::eof()) return false;
+  std::error_code ec;  // most recently used: evicted last
+  fs::last_write_time(file, fs::file_time_type::clock::now(), ec);
+  return true;
 }
 
 void write_kernel(const fs::path& cache_dir, const std::string& key, const float* spectrum, std::size_t count) {
@@ -121,7 +131,18 @@ void write_kernel(const fs::path& cache_dir, const std::string& key, const float
   out += key;
   append(out, static_cast<std::uint64_t>(count));
   out.append(reinterpret_cast<const char*>(spectrum), 2 * count * sizeof(float));
-  save(cache_dir / "kernel.bin", out);
+  save(kernel_file(cache_dir, key), out);
+  // Evict the least recently used kernels beyond kKernelCacheEntries.
+  std::vector<std::pair<fs::file_time_type, fs::path>> kernels;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(cache_dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("kernel-", 0) == 0 && entry.path().extension() == ".bin")
+      kernels.emplace_back(fs::last_write_time(entry.path(), ec), entry.path());
+  }
+  if (kernels.size() <= kKernelCacheEntries) return;
+  std::sort(kernels.begin(), kernels.end());
+  for (std::size_t i = 0; i + kKernelCacheEntries < kernels.size(); ++i) fs::remove(kernels[i].second, ec);
 }
 
 }  // namespace filogen::microscope

@@ -11,7 +11,8 @@
 // a rebuilt executable never reads its predecessor's cache); the key of a kernel spectrum adds
 // the PSF's values, the padded FFT grid, the thread count and the planning mode (plans of
 // different kinds may round differently). Files are written atomically; a file of another key,
-// size or format is ignored (and, for kernels, replaced: one kernel per run folder at a time).
+// size or format is ignored. The FFT grid follows the cell's signal box (microscope/imaging.h), so
+// a run keeps the kernels of its kKernelCacheEntries most recently used grids, one file each.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -32,11 +33,15 @@ Psf cached_psf(const Optics& optics, const std::array<double, 3>& voxel_size_um,
 /// "measure").
 std::string kernel_key(const Psf& psf, const std::array<std::int64_t, 3>& padded, int threads, const std::string& plan);
 
-/// Reads `count` complex floats (interleaved re, im) for `key` from cache_dir/kernel.bin into
-/// `spectrum`; false when the file is absent, of another key or of another size (`spectrum` may
-/// then hold part of it: recompute it).
+/// How many kernel spectra a cache folder keeps (the least recently used is evicted).
+constexpr std::size_t kKernelCacheEntries = 6;
+
+/// Reads `count` complex floats (interleaved re, im) for `key` from cache_dir/kernel-<key>.bin
+/// into `spectrum` and marks the file as used; false when the file is absent, of another key or
+/// of another size (`spectrum` may then hold part of it: recompute it).
 bool read_kernel(const std::filesystem::path& cache_dir, const std::string& key, float* spectrum, std::size_t count);
-/// Writes them, replacing an earlier kernel; a failure (full disk) is only logged.
+/// Writes them to cache_dir/kernel-<key>.bin and evicts the least recently used kernels beyond
+/// kKernelCacheEntries; a failure (full disk) is only logged.
 void write_kernel(const std::filesystem::path& cache_dir, const std::string& key, const float* spectrum,
                   std::size_t count);
 

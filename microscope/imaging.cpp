@@ -80,12 +80,14 @@ std::int64_t FftConvolver::fast_size(std::int64_t n) {
 }
 
 FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& shape, int threads,
-                           const std::optional<std::filesystem::path>& cache_dir, bool measure)
+                           const std::optional<std::filesystem::path>& cache_dir, bool measure,
+                           const std::optional<std::array<std::int64_t, 3>>& period)
     : plans_(std::make_unique<Plans>()), shape_(shape) {
   const std::optional<std::filesystem::path> wisdom_file =
       cache_dir ? std::optional(*cache_dir / "fftw3f.wisdom") : std::nullopt;
   bool measured_plans = true;  // from wisdom or measured now; false: estimated
-  for (int a = 0; a < 3; ++a) padded_[static_cast<std::size_t>(a)] = fast_size(shape[static_cast<std::size_t>(a)] + psf.shape[static_cast<std::size_t>(a)] - 1);
+  for (std::size_t a = 0; a < 3; ++a)
+    padded_[a] = fast_size(std::max(shape[a], period ? (*period)[a] : shape[a] + psf.shape[a] - 1));
   const auto [pz, py, px] = padded_;
   const std::int64_t pxc = px / 2 + 1;
   plans_->real_size = static_cast<std::size_t>(pz * py * px);
@@ -164,15 +166,19 @@ FftConvolver::~FftConvolver() {
   fftwf_free(plans_->kernel);
 }
 
-void FftConvolver::convolve(const float* in, float* out) { convolve_sub_box(in, shape_, {0, 0, 0}, out, shape_); }
+void FftConvolver::convolve(const float* in, float* out) {
+  convolve_sub_box(in, shape_, {0, 0, 0}, out, shape_, {0, 0, 0});
+}
 
 void FftConvolver::convolve_box(const Volume& in, const std::array<std::int64_t, 3>& begin, Volume& out) {
-  convolve_sub_box(in.data.data(), in.shape, begin, out.data.data(), out.shape);
+  if (out.shape != shape_) throw std::logic_error("convolve_box: the output is not of the convolver's shape");
+  convolve_sub_box(in.data.data(), in.shape, begin, out.data.data(), out.shape, {0, 0, 0});
 }
 
 void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
                                     const std::array<std::int64_t, 3>& begin, float* out,
-                                    const std::array<std::int64_t, 3>& out_shape) {
+                                    const std::array<std::int64_t, 3>& out_shape,
+                                    const std::array<std::int64_t, 3>& out_begin) {
   float* r = plans_->real;
   // The box, and zeros in the padding only: every float of the grid is written once.
   const std::int64_t pz = padded_[0], px = padded_[2];
@@ -196,7 +202,7 @@ void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64
   for (std::int64_t z = 0; z < shape_[0]; ++z)
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
       const float* from = r + idx(padded_, z, y, 0);
-      float* to = out + idx(out_shape, z + begin[0], y + begin[1], begin[2]);
+      float* to = out + idx(out_shape, z + out_begin[0], y + out_begin[1], out_begin[2]);
       // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
       for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
     }
@@ -246,7 +252,7 @@ std::optional<SeparablePsf> separable_factors(const Psf& psf) {
 
 namespace {
 /// out = in ⊛ (f_z ⊗ f_y ⊗ f_x) over the sub-box `box` of `in`, zero outside the box ("same"
-/// linear convolution, like FftConvolver), written into the same sub-box of `out`.
+/// linear convolution, like FftConvolver); `out` has the box's shape.
 void convolve_separable(const Volume& in, const Box& box, const SeparablePsf& k, int threads, Volume& out) {
   const auto s = box.shape();
   const std::size_t n = static_cast<std::size_t>(s[0] * s[1] * s[2]);
@@ -298,35 +304,58 @@ void convolve_separable(const Volume& in, const Box& box, const SeparablePsf& k,
   pass(2, a, b);
   pass(1, b, a);
   pass(0, a, b);
-  for (std::int64_t z = 0; z < s[0]; ++z)
-    for (std::int64_t y = 0; y < s[1]; ++y)
-      std::copy_n(&b[idx(s, z, y, 0)], s[2], &out.data[idx(out.shape, z + box.begin[0], y + box.begin[1], box.begin[2])]);
+  out.data = std::move(b);
 }
 }  // namespace
+
+std::int64_t aliasing_free_period(std::int64_t signal_begin, std::int64_t signal_end, std::int64_t out_begin,
+                                  std::int64_t out_end, std::int64_t kernel_size) {
+  // out[i] = Σ_j in[j] k[i − j + c]: the signal's blur covers [signal_begin − c, signal_end + k − 1 − c).
+  const std::int64_t c = kernel_size / 2;
+  const std::int64_t blur_begin = signal_begin - c, blur_end = signal_end + kernel_size - 1 - c;
+  // Shifted by +P it must start at or after out_end; shifted by −P it must end at or before out_begin.
+  return std::max({out_end - out_begin, out_end - blur_begin, blur_end - out_begin});
+}
+
+BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>& kernel_shape) {
+  BlurRegion r;
+  r.signal = signal_box(phantom, {0, 0, 0});
+  if (r.signal.empty()) return r;
+  for (std::size_t a = 0; a < 3; ++a) {
+    const std::int64_t k = kernel_shape[a];
+    r.box.begin[a] = std::max<std::int64_t>(0, r.signal.begin[a] - k / 2);
+    r.box.end[a] = std::min(phantom.shape[a], r.signal.end[a] + k - 1 - k / 2);
+    const std::int64_t shortest = aliasing_free_period(r.signal.begin[a] - r.box.begin[a], r.signal.end[a] - r.box.begin[a],
+                                                       0, r.box.shape()[a], k);
+    r.period[a] = (shortest + kBoxQuantum - 1) / kBoxQuantum * kBoxQuantum;
+  }
+  return r;
+}
 
 Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
             bool measure) {
   for (std::size_t a = 0; a < 3; ++a)
     if (std::abs(psf.voxel_size_um[a] - phantom.voxel_size_um[a]) > 1e-6 * phantom.voxel_size_um[a])
       throw std::logic_error("blur: the PSF is not sampled on the phantom's voxel size");
+  const BlurRegion region = blur_region(phantom, psf.shape);
   Volume out;
-  out.shape = phantom.shape;
+  out.shape = region.box.shape();
   out.voxel_size_um = phantom.voxel_size_um;
-  out.origin_um = phantom.origin_um;
-  out.data.assign(phantom.data.size(), 0.0f);
-  Box box = signal_box(phantom, {psf.shape[0] / 2, psf.shape[1] / 2, psf.shape[2] / 2});
-  if (box.empty()) return out;
+  for (std::size_t a = 0; a < 3; ++a)
+    out.origin_um[a] = phantom.origin_um[a] + static_cast<double>(region.box.begin[a]) * phantom.voxel_size_um[a];
+  out.data.resize(static_cast<std::size_t>(out.size()));  // every voxel is written below
+  if (region.signal.empty()) return out;
   if (const auto separable = separable_factors(psf)) {
-    convolve_separable(phantom, box, *separable, threads, out);
+    convolve_separable(phantom, region.box, *separable, threads, out);
     return out;
   }
-  for (std::size_t a = 0; a < 3; ++a) {
-    const std::int64_t want = std::min(phantom.shape[a], (box.shape()[a] + kBoxQuantum - 1) / kBoxQuantum * kBoxQuantum);
-    box.begin[a] = std::clamp(box.begin[a] - (want - box.shape()[a]) / 2, std::int64_t{0}, phantom.shape[a] - want);
-    box.end[a] = box.begin[a] + want;
-  }
-  FftConvolver conv(psf, box.shape(), threads, cache_dir, measure);
-  conv.convolve_box(phantom, box.begin, out);
+  FftConvolver conv(psf, region.box.shape(), threads, cache_dir, measure, region.period);
+  log::debug("blur: signal + PSF reach {} × {} × {} of the phantom's {} × {} × {}, FFT grid {} × {} × {}, kernel "
+             "spectrum {}",
+             region.box.shape()[0], region.box.shape()[1], region.box.shape()[2], phantom.shape[0], phantom.shape[1],
+             phantom.shape[2], conv.padded_shape()[0], conv.padded_shape()[1], conv.padded_shape()[2],
+             conv.kernel_from_cache() ? "from the cache" : "computed");
+  conv.convolve_box(phantom, region.box.begin, out);
   return out;
 }
 
@@ -344,24 +373,35 @@ Volume output_grid(const Volume& v, const std::array<double, 3>& voxel) {
 }
 
 void integrate_onto(const Volume& in, Volume& out) {
-  const bool same_lateral_grid = in.shape[1] == out.shape[1] && in.shape[2] == out.shape[2] &&
-                                 std::abs(in.voxel_size_um[1] - out.voxel_size_um[1]) < 1e-9 &&
-                                 std::abs(in.voxel_size_um[2] - out.voxel_size_um[2]) < 1e-9 &&
-                                 std::abs(in.origin_um[1] - out.origin_um[1]) < 1e-9 &&
-                                 std::abs(in.origin_um[2] - out.origin_um[2]) < 1e-9;
-  if (same_lateral_grid) {
-    // The usual case (camera pixel = phantom voxel laterally): integrate along z only.
+  std::fill(out.data.begin(), out.data.end(), 0.0f);
+  if (in.size() == 0) return;
+  // The lateral offset of `in` on `out`'s lattice, when both have one lateral voxel size and
+  // their origins differ by whole voxels.
+  std::array<std::int64_t, 3> offset{};
+  bool same_lateral_lattice = true;
+  for (std::size_t a = 1; a < 3; ++a) {
+    const double shift = (in.origin_um[a] - out.origin_um[a]) / out.voxel_size_um[a];
+    offset[a] = std::llround(shift);
+    same_lateral_lattice = same_lateral_lattice && std::abs(in.voxel_size_um[a] - out.voxel_size_um[a]) < 1e-9 &&
+                           std::abs(shift - static_cast<double>(offset[a])) < 1e-6;
+  }
+  if (same_lateral_lattice) {
+    // The usual case (camera pixel = phantom voxel laterally): integrate along z only, over the
+    // rows of `in` that fall on `out`.
     const AxisWeights wz = axis_weights(in.shape[0], in.voxel_size_um[0], in.origin_um[0], out.shape[0],
                                         out.voxel_size_um[0], out.origin_um[0]);
-    const std::int64_t plane = in.shape[1] * in.shape[2];
-    std::fill(out.data.begin(), out.data.end(), 0.0f);
+    const std::int64_t y0 = std::max<std::int64_t>(0, -offset[1]), y1 = std::min(in.shape[1], out.shape[1] - offset[1]);
+    const std::int64_t x0 = std::max<std::int64_t>(0, -offset[2]), x1 = std::min(in.shape[2], out.shape[2] - offset[2]);
     for (std::int64_t i = 0; i < out.shape[0]; ++i) {
       const auto& ws = wz.weights[static_cast<std::size_t>(i)];
-      float* to = &out.data[static_cast<std::size_t>(i * plane)];
       for (std::size_t k = 0; k < ws.size(); ++k) {
-        const float* from = &in.data[static_cast<std::size_t>((wz.first[static_cast<std::size_t>(i)] + static_cast<std::int64_t>(k)) * plane)];
+        const std::int64_t z = wz.first[static_cast<std::size_t>(i)] + static_cast<std::int64_t>(k);
         const auto weight = static_cast<float>(ws[k]);
-        for (std::int64_t j = 0; j < plane; ++j) to[j] += weight * from[j];
+        for (std::int64_t y = y0; y < y1; ++y) {
+          const float* from = &in.data[idx(in.shape, z, y, 0)];
+          float* to = &out.data[idx(out.shape, i, y + offset[1], offset[2])];
+          for (std::int64_t x = x0; x < x1; ++x) to[x] += weight * from[x];
+        }
       }
     }
     return;
@@ -391,7 +431,6 @@ void integrate_onto(const Volume& in, Volume& out) {
         for (std::int64_t x = 0; x < out.shape[2]; ++x) ty[idx(sy, z, i, x)] += ws[k] * tx[idx(sx, z, y, x)];
       }
     }
-  std::fill(out.data.begin(), out.data.end(), 0.0f);
   for (std::int64_t i = 0; i < out.shape[0]; ++i) {
     const auto& ws = w[0].weights[static_cast<std::size_t>(i)];
     for (std::size_t k = 0; k < ws.size(); ++k) {

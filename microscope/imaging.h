@@ -41,8 +41,13 @@ struct Volume {
 /// plans are chosen by timing, so a rerun elsewhere may differ in the last bits.
 class FftConvolver {
  public:
+  /// `period`: the FFT grid per axis (each at least `shape`, raised to fast_size). By default
+  /// shape + k − 1, for which the circular convolution is the linear one for any input of
+  /// `shape`; a shorter one is exact when the input's non-zero voxels keep away from the box's
+  /// ends (aliasing_free_period).
   FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& shape, int threads,
-               const std::optional<std::filesystem::path>& cache_dir, bool measure = false);
+               const std::optional<std::filesystem::path>& cache_dir, bool measure = false,
+               const std::optional<std::array<std::int64_t, 3>>& period = std::nullopt);
   /// Whether the kernel spectrum came from the cache folder.
   bool kernel_from_cache() const { return kernel_from_cache_; }
   ~FftConvolver();
@@ -52,20 +57,21 @@ class FftConvolver {
   /// out = in ⊛ psf, both of the constructor's shape (negative round-off clipped to 0).
   void convolve(const float* in, float* out);
   /// The same for the sub-box of `in` starting at `begin` (of the constructor's shape), written
-  /// into the same sub-box of `out` (negative round-off clipped to 0); no intermediate copies.
+  /// into `out` of the constructor's shape (negative round-off clipped to 0).
   void convolve_box(const Volume& in, const std::array<std::int64_t, 3>& begin, Volume& out);
-  /// The padded FFT grid: per axis ≥ n + k − 1, the next size of the form 2^a 3^b 5^c 7^d.
+  /// The padded FFT grid: per axis the period asked for (default n + k − 1) raised to the next
+  /// size of the form 2^a 3^b 5^c 7^d.
   const std::array<std::int64_t, 3>& padded_shape() const { return padded_; }
 
   /// The smallest size ≥ n whose only prime factors are 2, 3, 5 and 7.
   static std::int64_t fast_size(std::int64_t n);
 
  private:
-  /// The convolution of the constructor's shape read from `in` at `begin` and written to `out`
-  /// at `begin`, both row-major volumes of their own shapes.
+  /// The convolution of the constructor's shape read from `in` at `in_begin` and written to
+  /// `out` at `out_begin`, both row-major volumes of their own shapes.
   void convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                        const std::array<std::int64_t, 3>& begin, float* out,
-                        const std::array<std::int64_t, 3>& out_shape);
+                        const std::array<std::int64_t, 3>& in_begin, float* out,
+                        const std::array<std::int64_t, 3>& out_shape, const std::array<std::int64_t, 3>& out_begin);
   struct Plans;
   std::unique_ptr<Plans> plans_;
   std::array<std::int64_t, 3> shape_{}, padded_{};
@@ -89,13 +95,35 @@ struct Box {
 };
 Box signal_box(const Volume& v, const std::array<std::int64_t, 3>& margin);
 
+/// The shortest FFT period along one axis for which the circular convolution equals the linear
+/// one on the output range [out_begin, out_end) when the input is non-zero only in
+/// [signal_begin, signal_end) (indices along the axis, the box placed at the grid's start) and
+/// the kernel has `kernel_size` taps centred at kernel_size / 2: the images of the signal's
+/// blur shifted by ± the period must miss the output range. For a signal at least half a kernel
+/// inside the box this is the box itself: no padding beyond the margin the box already has.
+std::int64_t aliasing_free_period(std::int64_t signal_begin, std::int64_t signal_end, std::int64_t out_begin,
+                                  std::int64_t out_end, std::int64_t kernel_size);
+
+/// Where blur() convolves: `box`, the signal grown by the kernel's reach on each side and clamped
+/// to the phantom (outside it the blur is zero), and the FFT `period` per axis it asks for.
+struct BlurRegion {
+  Box signal, box;
+  std::array<std::int64_t, 3> period{};
+};
+/// blur()'s region for `phantom` and a kernel of `kernel_shape`; an empty `signal` when the
+/// phantom is zero.
+BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>& kernel_shape);
+
 /// Blurs `phantom` with `psf`, convolving only the box that holds signal plus the PSF support
-/// (outside it the result is exactly zero), its extents rounded up to multiples of
-/// kBoxQuantum voxels so that consecutive frames of a moving cell reuse one FFT size.
+/// (outside it the result is exactly zero) and returning that box only: a Volume on the
+/// phantom's grid with its own shape and origin (0 × 0 × 0 for a phantom without signal).
+/// The FFT uses the aliasing-free period of that box
+/// (aliasing_free_period) rounded up to a multiple of kBoxQuantum voxels, so that consecutive
+/// frames of a moving cell reuse one FFT size (and the cached kernel spectrum and wisdom).
 /// A separable PSF (the Gaussian approximation) is applied as three direct 1D convolutions,
 /// O(N · (k_z + k_y + k_x)) instead of FFTs; any other PSF by FftConvolver.
 /// `psf` must be sampled on the phantom's voxel size. `measure`: see FftConvolver.
-constexpr std::int64_t kBoxQuantum = 16;
+constexpr std::int64_t kBoxQuantum = 8;
 /// `cache_dir` (OUT/cache): FFTW wisdom and the kernel spectrum (microscope/cache.h), or none.
 Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
             bool measure = false);
@@ -107,7 +135,9 @@ Volume output_grid(const Volume& v, const std::array<double, 3>& voxel_size_um);
 /// replaced) by integrating: each output voxel receives, from every input voxel, the input value
 /// times the fraction of the input voxel's extent that falls inside it, axis by axis. The total
 /// over the overlapping field is conserved (not picking planes: paper II-D's subsampling, done as
-/// a camera integrates).
+/// a camera integrates); outside `in`'s field the input counts as zero, so `in` may be a part of
+/// the field (blur()'s box). When the camera pixel is the input voxel laterally, on the same
+/// lattice, only z is integrated.
 void integrate_onto(const Volume& in, Volume& out);
 
 /// The illumination field L(x, y) = 1 − falloff · r² / r_max², r the lateral distance from the

@@ -50,7 +50,6 @@ void run(const ModuleInvocation& inv) {
   const auto t0 = std::chrono::steady_clock::now();
   const h5::Reader& texture = inv.open("texture");
   const Volume phantom = read_phantom(texture);
-  texture.release_kept();  // the particles validation read are not needed here
 
   const Optics optics = Optics::from(p.microscope);
   std::optional<std::filesystem::path> cache;
@@ -64,7 +63,7 @@ void run(const ModuleInvocation& inv) {
   const Volume blurred = blur(phantom, psf, threads, cache, p.microscope.fft_planning == "measure");
   const double t_blur = seconds_since(t0);
 
-  Volume image = output_grid(blurred, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
+  Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
   integrate_onto(blurred, image);
   apply_illumination(image, p.microscope.illumination_falloff);
   const std::vector<std::uint16_t> counts =

@@ -44,11 +44,30 @@ float& at(Volume& v, std::int64_t z, std::int64_t y, std::int64_t x) {
 
 constexpr double kFftRelativeTolerance = 1e-5;  // single-precision FFT round-off
 
+/// blur()'s box put back into a zero volume of `phantom`'s grid (the box must lie on that grid).
+Volume blur_full(const Volume& phantom, const Psf& psf, int threads) {
+  const Volume box = blur(phantom, psf, threads, std::nullopt);
+  Volume full = zero_volume(phantom.shape, phantom.voxel_size_um[0]);
+  full.origin_um = phantom.origin_um;
+  std::array<std::int64_t, 3> begin{};
+  for (std::size_t a = 0; a < 3; ++a) {
+    begin[a] = std::llround((box.origin_um[a] - phantom.origin_um[a]) / phantom.voxel_size_um[a]);
+    EXPECT_NEAR(box.origin_um[a], phantom.origin_um[a] + begin[a] * phantom.voxel_size_um[a], 1e-9);
+    EXPECT_LE(begin[a] + box.shape[a], phantom.shape[a]);
+  }
+  for (std::int64_t z = 0; z < box.shape[0]; ++z)
+    for (std::int64_t y = 0; y < box.shape[1]; ++y)
+      for (std::int64_t x = 0; x < box.shape[2]; ++x)
+        at(full, z + begin[0], y + begin[1], x + begin[2]) =
+            box.data[static_cast<std::size_t>((z * box.shape[1] + y) * box.shape[2] + x)];
+  return full;
+}
+
 TEST(Convolution, DeltaPhantomReproducesThePsf) {
   const Psf psf = test_psf({7, 5, 9}, 0.1);
   Volume phantom = zero_volume({20, 18, 22}, 0.1);
   at(phantom, 9, 8, 10) = 1.0f;
-  const Volume out = blur(phantom, psf, 2, std::nullopt);
+  const Volume out = blur_full(phantom, psf, 2);
   for (std::int64_t z = 0; z < 7; ++z)
     for (std::int64_t y = 0; y < 5; ++y)
       for (std::int64_t x = 0; x < 9; ++x) {
@@ -87,6 +106,61 @@ TEST(Convolution, MatchesDirectSummationAndNeverWraps) {
   EXPECT_LT(max_err, kFftRelativeTolerance * max_abs);
 }
 
+/// The linear convolution of `in` with `psf` by direct summation (zero outside the volume).
+std::vector<double> direct_convolution(const Volume& in, const Psf& psf) {
+  std::vector<double> out(in.data.size(), 0.0);
+  const auto& s = in.shape;
+  const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
+  for (std::int64_t z = 0; z < s[0]; ++z)
+    for (std::int64_t y = 0; y < s[1]; ++y)
+      for (std::int64_t x = 0; x < s[2]; ++x) {
+        const float v = in.data[static_cast<std::size_t>((z * s[1] + y) * s[2] + x)];
+        if (v == 0.0f) continue;
+        for (std::int64_t kz = 0; kz < psf.shape[0]; ++kz)
+          for (std::int64_t ky = 0; ky < psf.shape[1]; ++ky)
+            for (std::int64_t kx = 0; kx < psf.shape[2]; ++kx) {
+              const std::int64_t oz = z + kz - cz, oy = y + ky - cy, ox = x + kx - cx;
+              if (oz < 0 || oy < 0 || ox < 0 || oz >= s[0] || oy >= s[1] || ox >= s[2]) continue;
+              out[static_cast<std::size_t>((oz * s[1] + oy) * s[2] + ox)] += v * psf.at(kz, ky, kx);
+            }
+      }
+  return out;
+}
+
+TEST(Convolution, TheShortAliasingFreePeriodGivesTheLinearConvolutionInsideAndAtTheEdges) {
+  // Signal in the interior (the period is the box itself) and touching the volume's faces
+  // (the box is clamped and the period must be longer than the box).
+  const Psf psf = test_psf({9, 7, 11}, 0.1);
+  for (const bool at_edges : {false, true}) {
+    Volume phantom = zero_volume({30, 26, 34}, 0.1);
+    Rng rng(at_edges ? 8 : 7, "test", 0, 0);
+    for (int i = 0; i < 300; ++i) {
+      const std::int64_t z = at_edges ? rng.below(30) : 8 + rng.below(14), y = at_edges ? rng.below(26) : 6 + rng.below(14),
+                         x = at_edges ? rng.below(34) : 9 + rng.below(16);
+      at(phantom, z, y, x) += 16.0f;
+    }
+    const Volume out = blur_full(phantom, psf, 2);
+    const std::vector<double> direct = direct_convolution(phantom, psf);
+    double max_abs = 0.0, max_err = 0.0;
+    for (std::size_t i = 0; i < direct.size(); ++i) {
+      max_abs = std::max(max_abs, std::abs(direct[i]));
+      max_err = std::max(max_err, std::abs(out.data[i] - direct[i]));
+    }
+    EXPECT_LT(max_err, kFftRelativeTolerance * max_abs) << "signal at the edges: " << at_edges;
+  }
+}
+
+TEST(Convolution, AliasingFreePeriod) {
+  // Kernel of 9 taps (reach 4 each way). Signal [4, 16) in a box [0, 20) grown by the reach: P = 20.
+  EXPECT_EQ(aliasing_free_period(4, 16, 0, 20, 9), 20);
+  // Signal at the box's start (clamped): the blur reaching below 0 wraps to the top unless P ≥ 24.
+  EXPECT_EQ(aliasing_free_period(0, 16, 0, 20, 9), 24);
+  // Both ends clamped: signal [0, 20) in [0, 20): P ≥ 20 + 4.
+  EXPECT_EQ(aliasing_free_period(0, 20, 0, 20, 9), 24);
+  // A kernel longer than the volume: a delta at 1 blurs over [−6, 9), whose images at ± P miss [0, 3) for P ≥ 9.
+  EXPECT_EQ(aliasing_free_period(1, 2, 0, 3, 15), 9);
+}
+
 TEST(Convolution, ConservesTotalIntensityAndCropsToTheSignal) {
   const Psf psf = test_psf({9, 9, 9}, 0.1);
   Volume phantom = zero_volume({40, 40, 40}, 0.1);
@@ -97,16 +171,21 @@ TEST(Convolution, ConservesTotalIntensityAndCropsToTheSignal) {
   EXPECT_LT(box.shape()[0], 40);
   const Volume out = blur(phantom, psf, 2, std::nullopt);
   EXPECT_NEAR(out.sum(), phantom.sum(), kFftRelativeTolerance * phantom.sum());
-  // Outside the signal box grown by the PSF half-width the blur is exactly zero.
-  for (std::int64_t z = 0; z < box.begin[0]; ++z) EXPECT_EQ(out.data[static_cast<std::size_t>(z * 1600)], 0.0f);
-  EXPECT_EQ(blur(zero_volume({8, 8, 8}, 0.1), psf, 1, std::nullopt).sum(), 0.0);  // nothing to image
+  // Only the signal box grown by the PSF half-width is returned (outside it the blur is zero).
+  EXPECT_EQ(out.shape, box.shape());
+  for (std::size_t a = 0; a < 3; ++a) EXPECT_NEAR(out.origin_um[a], box.begin[a] * 0.1, 1e-12);
+  const Volume none = blur(zero_volume({8, 8, 8}, 0.1), psf, 1, std::nullopt);  // nothing to image
+  EXPECT_EQ(none.size(), 0);
+  Volume camera = output_grid(phantom, {0.4, 0.1, 0.1});
+  integrate_onto(none, camera);
+  EXPECT_EQ(camera.sum(), 0.0);
 }
 
 TEST(Convolution, APsfLargerThanTheImageStillGivesTheLinearConvolution) {
   const Psf psf = test_psf({15, 15, 15}, 0.1);
   Volume phantom = zero_volume({3, 4, 5}, 0.1);
   at(phantom, 1, 2, 2) = 1.0f;
-  const Volume out = blur(phantom, psf, 1, std::nullopt);
+  const Volume out = blur_full(phantom, psf, 1);
   EXPECT_NEAR(out.data[static_cast<std::size_t>((1 * 4 + 2) * 5 + 2)], psf.at(7, 7, 7), 1e-6);
 }
 
@@ -128,7 +207,7 @@ TEST(Convolution, SeparablePsfTakesTheDirectPathWithTheSameResult) {
   Volume phantom = zero_volume({24, 20, 26}, 0.1);
   Rng rng(6, "test", 0, 0);
   for (int i = 0; i < 200; ++i) at(phantom, 4 + rng.below(16), 3 + rng.below(14), 5 + rng.below(16)) += 64.0f;
-  const Volume direct = blur(phantom, psf, 2, std::nullopt);
+  const Volume direct = blur_full(phantom, psf, 2);
   std::vector<float> fft(phantom.data.size());
   FftConvolver(psf, phantom.shape, 1, std::nullopt).convolve(phantom.data.data(), fft.data());
   double max_abs = 0.0, max_err = 0.0;
@@ -170,6 +249,28 @@ TEST(Resampling, IntegratesOverOutputSlicesAndConservesIntensity) {
   const double covered_voxels = (13 * 0.3) * (3 * 0.3) * (3 * 0.3) / (0.125 * 0.125 * 0.125);
   EXPECT_NEAR(odd.sum(), covered_voxels, 1e-5 * covered_voxels);
   for (float v : odd.data) EXPECT_NEAR(v, 0.3 * 0.3 * 0.3 / (0.125 * 0.125 * 0.125), 1e-4);
+}
+
+TEST(Resampling, APartOfTheFieldIntegratesAsTheWholeFieldWithZerosAround) {
+  // blur() returns only the box that holds signal: integrating it must equal integrating the
+  // whole field, on the camera's lateral lattice (the fast path) and off it (the general one).
+  Volume whole = zero_volume({40, 20, 24}, 0.125);
+  const std::array<std::int64_t, 3> begin = {5, 3, 7}, shape = {22, 11, 9};
+  Volume part = zero_volume(shape, 0.125);
+  for (std::size_t a = 0; a < 3; ++a) part.origin_um[a] = begin[a] * 0.125;
+  Rng rng(9, "test", 0, 0);
+  for (std::int64_t z = 0; z < shape[0]; ++z)
+    for (std::int64_t y = 0; y < shape[1]; ++y)
+      for (std::int64_t x = 0; x < shape[2]; ++x)
+        at(whole, z + begin[0], y + begin[1], x + begin[2]) = at(part, z, y, x) = static_cast<float>(rng.uniform());
+  for (const std::array<double, 3> camera_voxel : {std::array<double, 3>{1.0, 0.125, 0.125}, {0.7, 0.3, 0.25}}) {
+    Volume from_whole = output_grid(whole, camera_voxel), from_part = from_whole;
+    integrate_onto(whole, from_whole);
+    integrate_onto(part, from_part);
+    ASSERT_EQ(from_part.data.size(), from_whole.data.size());
+    for (std::size_t i = 0; i < from_whole.data.size(); ++i)
+      EXPECT_NEAR(from_part.data[i], from_whole.data[i], 1e-5 * (1.0 + from_whole.data[i])) << i;
+  }
 }
 
 TEST(Illumination, OneAtTheCentreAndOneMinusFalloffAtTheCorner) {
@@ -275,18 +376,31 @@ TEST(Cache, TheKernelSpectrumIsReadBackAndGivesTheSameImageBitForBit) {
     FftConvolver first(psf, phantom.shape, 2, dir.path());
     EXPECT_FALSE(first.kernel_from_cache());
   }
-  ASSERT_TRUE(std::filesystem::exists(dir / "kernel.bin"));
+  const auto kernel_files = [&] {
+    std::vector<std::filesystem::path> files;
+    for (const auto& e : std::filesystem::directory_iterator(dir.path()))
+      if (e.path().filename().string().rfind("kernel-", 0) == 0) files.push_back(e.path());
+    return files;
+  };
+  ASSERT_EQ(kernel_files().size(), 1u);
+  const std::filesystem::path first_file = kernel_files()[0];
   FftConvolver second(psf, phantom.shape, 2, dir.path());
   EXPECT_TRUE(second.kernel_from_cache());
   EXPECT_EQ(blur(phantom, psf, 2, dir.path()).data, reference.data);
-  // Another PSF (or grid) is another key: computed anew, and the file replaced.
+  // Another PSF (or grid) is another key: computed anew and kept beside the first.
   Psf other = psf;
   other.data[0] += 1e-3f;
   EXPECT_FALSE(FftConvolver(other, phantom.shape, 2, dir.path()).kernel_from_cache());
   EXPECT_TRUE(FftConvolver(other, phantom.shape, 2, dir.path()).kernel_from_cache());
-  EXPECT_FALSE(FftConvolver(psf, phantom.shape, 2, dir.path()).kernel_from_cache());
+  EXPECT_TRUE(FftConvolver(psf, phantom.shape, 2, dir.path()).kernel_from_cache());
+  // Many grids: only the kKernelCacheEntries most recently used are kept; the one just read stays.
+  for (std::int64_t extra = 1; extra <= static_cast<std::int64_t>(kKernelCacheEntries) + 2; ++extra) {
+    FftConvolver(psf, {phantom.shape[0] + extra, phantom.shape[1], phantom.shape[2]}, 2, dir.path());
+    EXPECT_TRUE(FftConvolver(psf, phantom.shape, 2, dir.path()).kernel_from_cache());
+  }
+  EXPECT_EQ(kernel_files().size(), kKernelCacheEntries);
   // A truncated file is ignored.
-  std::filesystem::resize_file(dir / "kernel.bin", 100);
+  std::filesystem::resize_file(first_file, 100);
   FftConvolver again(psf, phantom.shape, 2, dir.path());
   EXPECT_FALSE(again.kernel_from_cache());
   EXPECT_EQ(blur(phantom, psf, 2, dir.path()).data, reference.data);
