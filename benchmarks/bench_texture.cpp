@@ -13,10 +13,9 @@
 // tetrahedron volume 4e-5, and the growing deformation inverts one of them, carrying no particle,
 // in the last steps: the count is printed), and prints per step the computation (advection,
 // rasterization of M_b and of every M_φ, filopodium particles, labels and phantom), the write
-// of texture.h5 (deflate-compressed images) and the read of the particles back, and the bytes per
-// particle in memory and in the file.
+// of texture.h5 (deflate-compressed images; the body particle carriers are links to step 0's
+// file) and the read of the carriers back, and the bytes per particle in memory and in the files.
 // Usage: filogen-bench-texture [--threads T] [--steps S] [--preset overexpressing|phospho-defective]
-//                             [--keep FILE (copy of the last texture.h5)]
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -130,12 +129,11 @@ int main(int argc, char** argv) {
   filogen::enable_huge_pages(argv);  // as the modules run (common/huge_pages.h)
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   int steps = 5;
-  std::string only, keep;
+  std::string only;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--steps")) steps = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--preset")) only = argv[i + 1];
-    else if (!std::strcmp(argv[i], "--keep")) keep = argv[i + 1];
   }
   const std::filesystem::path tmp = std::filesystem::temp_directory_path() / "filogen-bench-texture";
   std::filesystem::create_directories(tmp);
@@ -158,8 +156,10 @@ int main(int argc, char** argv) {
     h5::Provenance prov;
     prov.module = "filogen-bench-texture";
     t0 = now_s();
-    write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
+    const auto step0 = tmp / "texture0.h5";  // holds the body particle carriers for the run
+    write_texture(step0, prov, frame, p.texture.quantization, {}, std::nullopt);
     const double init_write_s = now_s() - t0;
+    const auto step0_bytes = std::filesystem::file_size(step0);
     fmt::print("\n{}: body {} tetrahedra, {:.0f} µm³; {} branches; grid {} × {} × {} = {:.1f} M voxels of {} µm\n",
                preset.name, scene.body.tets.size(), scene.body.volume(), scene.branches.size(), frame.grid.n[0],
                frame.grid.n[1], frame.grid.n[2], frame.grid.size() / 1e6, frame.grid.voxel_um);
@@ -176,19 +176,19 @@ int main(int argc, char** argv) {
       frame = advance_texture(std::move(frame), scene.body, scene.branches, p, threads);
       const double compute = now_s() - t0;
       t0 = now_s();
-      write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {});
+      write_texture(tmp / "texture.h5", prov, frame, p.texture.quantization, {}, step0);
       const double write = now_s() - t0;
       t0 = now_s();
       validate_file(tmp / "texture.h5", FileKind::texture);  // a full validation, values scanned in slabs
       const double validate = now_s() - t0;
       t0 = now_s();
       {
-        const h5::Reader r(tmp / "texture.h5", FileKind::texture);
-        const auto pos = r.read<float>("/particles/body/position");
+        // As the next step reads it: the carriers, through the links to step 0's file.
+        const h5::Reader r(tmp / "texture.h5", FileKind::texture,
+                           {"/particles/body/tetrahedron", "/particles/body/barycentric"});
         const auto tet = r.read<std::int32_t>("/particles/body/tetrahedron");
         const auto bary = r.read<float>("/particles/body/barycentric");
-        if (pos.dim(0) != frame.body.size() || tet.size() != frame.body.size() || bary.size() != 4 * frame.body.size())
-          return 1;
+        if (tet.size() != frame.body.size() || bary.size() != 4 * frame.body.size()) return 1;
       }
       const double read = now_s() - t0;
       sum_compute += compute, sum_write += write, sum_read += read, sum_validate += validate;
@@ -210,17 +210,20 @@ int main(int argc, char** argv) {
     const double nb = static_cast<double>(frame.body.size()), nf = static_cast<double>(frame.filopodium_labels.size());
     fmt::print("  per step: compute {:.3f} s + write {:.3f} s + read {:.3f} s = {:.3f} s; paper Table II {} s -> "
                "{:.0f}× faster (compute alone {:.0f}×); the write includes commit()'s schema check (structure on the "
-               "re-opened file, values from the written buffers), the read one full validation that reads every value "
-               "once and keeps the particles for read<T>() (validate_file alone {:.3f} s, common/h5)\n",
+               "re-opened file, values from the written buffers), the read the next step's validation of the carriers "
+               "it reads through the links to step 0's file, kept for read<T>() (validate_file of every value alone "
+               "{:.3f} s, common/h5)\n",
                sum_compute / steps, sum_write / steps, sum_read / steps, per_step, preset.paper_s,
                preset.paper_s / per_step, preset.paper_s * steps / sum_compute, sum_validate / steps);
     fmt::print("  median step: {:.3f} s in all ({:.0f}× faster than Table II), compute {:.3f} s ({:.0f}×)\n",
                median(totals), preset.paper_s / median(totals), median(computes), preset.paper_s / median(computes));
-    fmt::print("  bytes per particle: body {} B in memory and in the file (position 12 + tetrahedron 4 + barycentric "
-               "16), filopodium {} B (position 12 + label 2); texture.h5 {:.1f} MB = {:.1f} B per particle with the "
-               "compressed images\n",
-               3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), 3 * sizeof(float) + sizeof(std::uint16_t),
-               file_bytes / 1e6, static_cast<double>(file_bytes) / (nb + nf));
+    fmt::print("  bytes per particle: body {} B in memory (position 12 + tetrahedron 4 + barycentric 16), {} B in "
+               "step 0's file (the carriers: tetrahedron + barycentric) and 0 B in later ones (links to step 0's), "
+               "filopodium {} B (position 12 + label 2); texture.h5 of step 0 {:.1f} MB, of a later step {:.2f} MB "
+               "= {:.2f} B per particle with the compressed images\n",
+               3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), sizeof(std::int32_t) + 4 * sizeof(float),
+               3 * sizeof(float) + sizeof(std::uint16_t), step0_bytes / 1e6, file_bytes / 1e6,
+               static_cast<double>(file_bytes) / (nb + nf));
     // The module itself, as the supervisor runs it (one invocation per step; here in process).
     const std::filesystem::path params_file = std::filesystem::path(FILOGEN_SOURCE_DIR) / "examples" / preset.file;
     const std::string sha = sha256_file(params_file);
@@ -237,13 +240,12 @@ int main(int argc, char** argv) {
                                           "--prev-deformation", d(s - 1), "--deformation", d(s), "--texture", t(s - 1),
                                           "--out", t(s), "--log-level", "error"}));
       std::filesystem::remove(d(s - 1));
-      std::filesystem::remove(t(s - 1));
+      if (s > 1) std::filesystem::remove(t(s - 1));  // step 0's holds the carriers the later ones link to
     }
     fmt::print("  module (parse + validate inputs + run + write, in process): step 0 {:.3f} s; later steps median {:.3f} s "
                "= {:.0f}× faster than Table II's {} s\n",
                module_init, median(module_steps), preset.paper_s / median(module_steps), preset.paper_s);
   }
-  if (!keep.empty()) std::filesystem::copy_file(tmp / "texture.h5", keep, std::filesystem::copy_options::overwrite_existing);
   std::filesystem::remove_all(tmp);
   return 0;
 }

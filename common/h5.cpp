@@ -3,7 +3,11 @@
 
 #include <fmt/format.h>
 
+#include <zlib.h>
+
 #include <algorithm>
+#include <array>
+#include <atomic>
 #include <cstring>
 #include <map>
 #include <set>
@@ -13,6 +17,7 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/h5_detail.h"
+#include "common/parallel.h"
 #include "common/text.h"
 
 namespace filogen::h5 {
@@ -71,6 +76,19 @@ bool exists(hid_t file, const std::string& path) {
     pos = next + 1;
   }
   return true;
+}
+
+std::optional<std::pair<std::string, std::string>> external_link_target(hid_t file, const std::string& path) {
+  H5L_info_t info;
+  if (H5Lget_info(file, path.c_str(), &info, H5P_DEFAULT) < 0 || info.type != H5L_TYPE_EXTERNAL) return std::nullopt;
+  std::vector<char> value(info.u.val_size);
+  unsigned flags = 0;
+  const char* target_file = nullptr;
+  const char* target_path = nullptr;
+  if (H5Lget_val(file, path.c_str(), value.data(), value.size(), H5P_DEFAULT) < 0 ||
+      H5Lunpack_elink_val(value.data(), value.size(), &flags, &target_file, &target_path) < 0)
+    return std::nullopt;
+  return std::pair<std::string, std::string>{target_file, target_path};
 }
 
 std::vector<hsize_t> dims_of(hid_t dataset) {
@@ -206,6 +224,73 @@ Handle untimed(hid_t property_class) {
 }
 
 /// Creates the groups along `path` (all but its last component) that do not exist yet.
+// Compressed images (the compress = true datasets of the schemas, all [z][y][x]): chunks of
+// kImageChunk voxels, shuffle + deflate level 1, compressed on all threads and written with
+// H5Dwrite_chunk; a chunk of zeros only is not written at all (HDF5 leaves it unallocated and any
+// reader gets the fill value 0 for it). The images are mostly background: a 9.4 M-voxel
+// phantom (uint32) and its labels (uint16) compress ~60-140:1. Measured on that texture.h5:
+// deflate level 6 took 2.5x longer than level 1 for a file 30% smaller, and without shuffle
+// the phantom was 50% larger. Readers (h5py, Fiji, napari) see an ordinary chunked dataset.
+constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
+constexpr int kDeflateLevel = 1;
+
+/// Writes `data` (row-major, `dims`) into the chunked shuffle + deflate dataset `ds` chunk by
+/// chunk: the chunks are shuffled and deflated on default_threads() threads, exactly as HDF5's own
+/// filters would (so readers decode them with the standard pipeline), and all-zero chunks are
+/// skipped. False on a write error.
+template <class T>
+bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 3>& dims,
+                             const std::array<hsize_t, 3>& chunk) {
+  std::array<hsize_t, 3> n_chunks{};
+  for (std::size_t a = 0; a < 3; ++a) n_chunks[a] = (dims[a] + chunk[a] - 1) / chunk[a];
+  const auto total = static_cast<std::int64_t>(n_chunks[0] * n_chunks[1] * n_chunks[2]);
+  const std::size_t elements = chunk[0] * chunk[1] * chunk[2];
+  // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
+  constexpr std::int64_t kBatch = 256;
+  std::vector<std::vector<Bytef>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
+  std::atomic<bool> failed{false};
+  for (std::int64_t first = 0; first < total; first += kBatch) {
+    const std::int64_t count = std::min(kBatch, total - first);
+    parallel_for(count, default_threads(), [&](std::int64_t k) {
+      std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
+      out.clear();
+      const auto c = static_cast<hsize_t>(first + k);
+      const hsize_t cz = c / (n_chunks[1] * n_chunks[2]), cy = (c / n_chunks[2]) % n_chunks[1], cx = c % n_chunks[2];
+      // The chunk at full size (HDF5 stores edge chunks whole), zero beyond the dataset's extent.
+      std::vector<T> values(elements, T{});
+      bool any = false;
+      for (hsize_t z = 0; z < chunk[0] && cz * chunk[0] + z < dims[0]; ++z)
+        for (hsize_t y = 0; y < chunk[1] && cy * chunk[1] + y < dims[1]; ++y) {
+          const T* row = data + ((cz * chunk[0] + z) * dims[1] + cy * chunk[1] + y) * dims[2] + cx * chunk[2];
+          T* to = values.data() + (z * chunk[1] + y) * chunk[2];
+          const hsize_t width = std::min(chunk[2], dims[2] - cx * chunk[2]);
+          for (hsize_t x = 0; x < width; ++x) any |= (to[x] = row[x]) != T{};
+        }
+      if (!any) return;  // left unallocated: read back as the fill value 0
+      // HDF5's shuffle filter: byte b of element i goes to b · elements + i.
+      std::vector<Bytef> shuffled(elements * sizeof(T));
+      const auto* bytes = reinterpret_cast<const Bytef*>(values.data());
+      for (std::size_t i = 0; i < elements; ++i)
+        for (std::size_t b = 0; b < sizeof(T); ++b) shuffled[b * elements + i] = bytes[i * sizeof(T) + b];
+      uLongf size = compressBound(static_cast<uLong>(shuffled.size()));
+      out.resize(size);
+      if (compress2(out.data(), &size, shuffled.data(), static_cast<uLong>(shuffled.size()), kDeflateLevel) != Z_OK)
+        failed = true;
+      out.resize(size);
+    });
+    if (failed) return false;
+    for (std::int64_t k = 0; k < count; ++k) {
+      const std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
+      if (out.empty()) continue;
+      const auto c = static_cast<hsize_t>(first + k);
+      const hsize_t offset[3] = {c / (n_chunks[1] * n_chunks[2]) * chunk[0], (c / n_chunks[2]) % n_chunks[1] * chunk[1],
+                                 c % n_chunks[2] * chunk[2]};
+      if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset, out.size(), out.data()) < 0) return false;
+    }
+  }
+  return true;
+}
+
 bool create_parent_groups(hid_t file, const std::string& path) {
   std::size_t pos = path.find('/', 1);
   while (pos != std::string::npos) {
@@ -231,6 +316,9 @@ struct Writer::Impl {
   /// Value ranges of the datasets written, computed from the caller's buffers (commit() checks
   /// them instead of reading the values back).
   std::map<std::string, detail::ValueRange> ranges;
+  /// Datasets written as external links (link()): commit() checks their structure through the
+  /// link, not their values (their own file was checked when it was committed).
+  std::set<std::string> linked;
 
   [[noreturn]] void io_fail(const std::string& what) const {
     throw IoError(fmt::format("{}: {}", tmp_path.string(), what));
@@ -288,23 +376,25 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   if (!create_parent_groups(impl_->file.get(), path)) impl_->io_fail("cannot create the groups of " + path);
   Handle dcpl = untimed(H5P_DATASET_CREATE);
   const bool nonempty = count > 0;
-  if (spec->compress && dims.size() == 3 && nonempty) {
-    // One chunk per z-slice; shuffle + deflate level 1. The images are mostly background and
-    // compress 60-140:1 already at level 1. Measured on a 9.4 M-voxel texture.h5 (phantom uint32,
-    // labels uint16): level 1 writes the phantom in ~0.1 s (0.60 MB), level 6 in ~0.25 s (0.43 MB)
-    // and reads back 2-3x slower; next to the 51 MB of uncompressed particles the saving is
-    // nothing. Without shuffle the times were within the noise and the phantom 50% larger.
-    const hsize_t chunk[3] = {1, dims[1], dims[2]};
-    H5Pset_chunk(dcpl.get(), 3, chunk);
+  const bool chunked = spec->compress && dims.size() == 3 && nonempty;
+  const std::array<hsize_t, 3> chunk = {std::min<hsize_t>(dims.size() == 3 ? dims[0] : 1, kImageChunk[0]),
+                                        std::min<hsize_t>(dims.size() == 3 ? dims[1] : 1, kImageChunk[1]),
+                                        std::min<hsize_t>(dims.size() == 3 ? dims[2] : 1, kImageChunk[2])};
+  if (chunked) {
+    H5Pset_chunk(dcpl.get(), 3, chunk.data());
     H5Pset_shuffle(dcpl.get());
-    H5Pset_deflate(dcpl.get(), 1);
+    H5Pset_deflate(dcpl.get(), kDeflateLevel);
   }
   const hid_t type = detail::native_type(spec->dtype);
   Handle ds(H5Dcreate2(impl_->file.get(), path.c_str(), type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
             H5Dclose);
   if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
-  if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
+  if (chunked) {
+    if (!write_compressed_chunks(ds.get(), data.data(), {dims[0], dims[1], dims[2]}, chunk))
+      impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+  } else if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0) {
     impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+  }
   // The file holds exactly these values (memory and file type are the same native type).
   impl_->ranges[path] = detail::value_range(data.data(), data.size());
 }
@@ -316,6 +406,16 @@ template void Writer::write(const std::string&, const std::vector<std::int32_t>&
 template void Writer::write(const std::string&, const std::vector<std::uint32_t>&, const std::vector<std::size_t>&);
 template void Writer::write(const std::string&, const std::vector<std::uint16_t>&, const std::vector<std::size_t>&);
 template void Writer::write(const std::string&, const std::vector<std::uint8_t>&, const std::vector<std::size_t>&);
+
+void Writer::link(const std::string& path, const std::filesystem::path& target_file) {
+  if (!impl_->schema->find(path))
+    throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
+  if (!create_parent_groups(impl_->file.get(), path)) impl_->io_fail("cannot create the groups of " + path);
+  if (H5Lcreate_external(target_file.c_str(), path.c_str(), impl_->file.get(), path.c_str(), H5P_DEFAULT,
+                         H5P_DEFAULT) < 0)
+    impl_->io_fail(fmt::format("cannot create the link {} to {}", path, target_file.string()));
+  impl_->linked.insert(path);
+}
 
 void Writer::write_attribute(const std::string& dataset, const std::string& name, const std::vector<double>& values) {
   Handle ds(H5Dopen2(impl_->file.get(), dataset.c_str(), H5P_DEFAULT), H5Dclose);
@@ -353,6 +453,10 @@ void Writer::commit() {
   try {
     detail::ValueSource values;
     values.known = &impl_->ranges;
+    std::set<std::string> checked;  // every dataset but the linked ones
+    for (const DatasetSpec& spec : impl_->schema->datasets)
+      if (!impl_->linked.count(spec.path)) checked.insert(spec.path);
+    if (!impl_->linked.empty()) values.values_of = &checked;
     detail::validate_file(impl_->tmp_path, impl_->kind, values);
   } catch (const Error& e) {
     throw Error(ExitCode::internal,
@@ -412,6 +516,15 @@ const FileSummary& Reader::summary() const { return impl_->summary; }
 const Provenance& Reader::provenance() const { return impl_->provenance; }
 
 bool Reader::has(const std::string& path) const { return detail::exists(impl_->file.get(), path); }
+
+const std::filesystem::path& Reader::path() const { return impl_->path; }
+
+std::optional<std::filesystem::path> Reader::link_target(const std::string& path) const {
+  const auto target = detail::external_link_target(impl_->file.get(), path);
+  if (!target) return std::nullopt;
+  const std::filesystem::path file(target->first);
+  return file.is_absolute() ? file : impl_->path.parent_path() / file;
+}
 
 template <class T>
 Array<T> Reader::read(const std::string& path) const {

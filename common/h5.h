@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -57,6 +58,11 @@ class Writer {
   void write(const std::string& path, const Array<T>& a) {
     write(path, a.data, a.shape);
   }
+  /// Makes `path` an HDF5 external link to the dataset of the same path in `target_file`
+  /// (relative to this file's folder, or absolute), for data that another file of the run already
+  /// holds unchanged (texture.h5's body particle carriers). HDF5 and h5py follow it on reading;
+  /// the validation of this file checks the target's structure, and a reader its values too.
+  void link(const std::string& path, const std::filesystem::path& target_file);
   /// A float64 vector attribute on a dataset already written (e.g. voxel_size_um).
   void write_attribute(const std::string& dataset, const std::string& name, const std::vector<double>& values);
   /// A solver summary as the group /solver/<name>.
@@ -93,6 +99,11 @@ class Reader {
   const Provenance& provenance() const;
   /// Whether an optional dataset is present.
   bool has(const std::string& path) const;
+  /// The file this reader opened.
+  const std::filesystem::path& path() const;
+  /// When dataset `path` is an external link (Writer::link): the file it points to, resolved
+  /// against this file's folder as HDF5 resolves it.
+  std::optional<std::filesystem::path> link_target(const std::string& path) const;
   /// Reads a dataset; T must match its schema dtype. The first read of an uncompressed dataset
   /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>

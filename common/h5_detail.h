@@ -12,6 +12,7 @@
 #include <map>
 #include <set>
 #include <optional>
+#include <utility>
 #include <string>
 #include <type_traits>
 #include <variant>
@@ -67,6 +68,8 @@ hid_t native_type(Dtype d);
 std::optional<Dtype> dtype_of(hid_t type);
 /// Whether every group along `path` and the object itself exist.
 bool exists(hid_t file, const std::string& path);
+/// The target (file name as stored, object path) of `path` when it is an HDF5 external link.
+std::optional<std::pair<std::string, std::string>> external_link_target(hid_t file, const std::string& path);
 std::vector<hsize_t> dims_of(hid_t dataset);
 
 std::optional<std::string> string_attribute(hid_t object, const char* name);

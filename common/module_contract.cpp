@@ -57,7 +57,8 @@ const std::vector<InputSpec>& module_inputs(Module m, bool init) {
   static const std::vector<InputSpec> texture_step = {
       {"prev-deformation", FileKind::deformation, -1, "previous step's deformation.h5"},
       {"deformation", FileKind::deformation, 0, "this step's deformation.h5"},
-      {"texture", FileKind::texture, -1, "previous step's texture.h5 (particles to advect)"}};
+      {"texture", FileKind::texture, -1, "previous step's texture.h5 (particles to advect)",
+       {"/particles/body/tetrahedron", "/particles/body/barycentric"}}};
   static const std::vector<InputSpec> microscope_any = {
       {"texture", FileKind::texture, 0, "this step's texture.h5 (phantom to image)", {"/phantom"}}};
   switch (m) {

@@ -180,7 +180,13 @@ class Validator {
       return;
     }
     Handle ds(H5Dopen2(root, spec.path.c_str(), H5P_DEFAULT), H5Dclose);
-    if (!ds.valid()) fail(fmt::format("{} is not a dataset", spec.path));
+    if (!ds.valid()) {
+      if (const auto target = h5::detail::external_link_target(root, spec.path))
+        fail(fmt::format("dataset {} is a link to {} in {} (relative to this file's folder), which cannot be opened: "
+                         "that file of the run is missing, moved or damaged",
+                         spec.path, target->second, target->first));
+      fail(fmt::format("{} is not a dataset", spec.path));
+    }
     Handle type(H5Dget_type(ds.get()), H5Tclose);
     const auto dtype = h5::detail::dtype_of(type.get());
     if (!dtype || *dtype != spec.dtype)
@@ -272,7 +278,10 @@ class Validator {
         return true;
       }
       const hsize_t row = count / dims[0];
-      const hsize_t rows_per_block = std::max<hsize_t>(1, ((hsize_t(4) << 20) / sizeof(T)) / row);
+      // About 4 MiB per block, a whole number of the images' 8-slice chunks (common/h5.cpp) so that
+      // no chunk is decompressed twice.
+      hsize_t rows_per_block = std::max<hsize_t>(1, ((hsize_t(4) << 20) / sizeof(T)) / row);
+      if (rows_per_block > 8) rows_per_block -= rows_per_block % 8;
       Handle file_space(H5Dget_space(ds), H5Sclose);
       std::vector<T> buffer;
       for (hsize_t start = 0; start < dims[0]; start += rows_per_block) {

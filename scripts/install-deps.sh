@@ -14,7 +14,7 @@ packages=(
   libhdf5-dev              # HDF5 C library (serial)
   libcgal-dev libgmp-dev libmpfr-dev libboost-dev   # CGAL Mesh_3, AABB trees
   libtiff-dev              # TIFF images (ImageJ hyperstacks)
-  libpng-dev zlib1g-dev    # PNG previews
+  libpng-dev zlib1g-dev    # PNG previews; zlib also deflates the HDF5 images' chunks (common/h5.cpp)
   # small header-only helpers
   libtomlplusplus-dev      # TOML parameter files
   libcli11-dev             # command-line parsing

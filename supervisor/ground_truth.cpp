@@ -140,7 +140,7 @@ std::string num(double v) { return fmt::format("{:.6g}", v); }
 LabelGrid camera_mask(const fs::path& texture_file, const fs::path& image_file) {
   LabelGrid phantom, mask;
   {
-    h5::Reader tex(texture_file, FileKind::texture);
+    h5::Reader tex(texture_file, FileKind::texture, {"/labels"});
     const auto labels = tex.read<std::uint16_t>("/labels");
     for (int a = 0; a < 3; ++a) phantom.shape[a] = static_cast<std::int64_t>(labels.dim(a));
     phantom.voxel_size_um = attribute3(tex, "/labels", "voxel_size_um");

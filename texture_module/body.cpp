@@ -111,10 +111,10 @@ void advect_body_particles(BodyParticles& particles, const TetMesh& next, int th
     stats.inverted_tetrahedra += inverted[t];
   }
   const auto n = static_cast<std::int64_t>(particles.size());
+  particles.position.resize(static_cast<std::size_t>(3 * n));
   constexpr std::int64_t kBlock = 65536;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> in_inverted(static_cast<std::size_t>(blocks), 0);
-  std::vector<double> max_d(static_cast<std::size_t>(blocks), 0.0);
   parallel_for(blocks, threads, [&](std::int64_t b) {
     for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
       const auto u = static_cast<std::size_t>(i);
@@ -122,8 +122,6 @@ void advect_body_particles(BodyParticles& particles, const TetMesh& next, int th
       std::array<double, 4> l;
       for (std::size_t k = 0; k < 4; ++k) l[k] = particles.barycentric[4 * u + k];
       const Vec3 p = next.point(t, l);
-      const Vec3 old{particles.position[3 * u], particles.position[3 * u + 1], particles.position[3 * u + 2]};
-      max_d[static_cast<std::size_t>(b)] = std::max(max_d[static_cast<std::size_t>(b)], norm(p - old));
       particles.position[3 * u] = static_cast<float>(p.x);
       particles.position[3 * u + 1] = static_cast<float>(p.y);
       particles.position[3 * u + 2] = static_cast<float>(p.z);
@@ -131,48 +129,37 @@ void advect_body_particles(BodyParticles& particles, const TetMesh& next, int th
     }
   });
   stats.particles_in_inverted = 0;
-  stats.max_displacement_um = 0.0;
-  for (std::size_t b = 0; b < in_inverted.size(); ++b) {
-    stats.particles_in_inverted += in_inverted[b];
-    stats.max_displacement_um = std::max(stats.max_displacement_um, max_d[b]);
-  }
+  for (std::int64_t c : in_inverted) stats.particles_in_inverted += c;
 }
 
-void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what,
-                          double position_tolerance_um) {
-  const auto nt = static_cast<std::int32_t>(mesh.tets.size());
+double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next) {
   double worst = 0.0;
-  std::size_t worst_i = 0;
+  for (std::size_t v = 0; v < std::min(previous.vertices.size(), next.vertices.size()); ++v)
+    worst = std::max(worst, norm(next.vertices[v] - previous.vertices[v]));
+  return worst;
+}
+
+void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what) {
+  const auto nt = static_cast<std::int32_t>(mesh.tets.size());
   for (std::size_t i = 0; i < particles.size(); ++i) {
     const std::int32_t t = particles.tet[i];
     if (t < 0 || t >= nt)
       throw InputError(fmt::format("{}: /particles/body/tetrahedron[{}] = {} is not a tetrahedron of the body mesh "
                                    "(allowed 0 ≤ t < {}); the particle lies outside every tetrahedron",
                                    what, i, t, nt));
-    std::array<double, 4> l;
     double sum = 0.0;
     for (std::size_t k = 0; k < 4; ++k) {
-      l[k] = particles.barycentric[4 * i + k];
-      if (!(l[k] >= -1e-4 && l[k] <= 1.0 + 1e-4))
+      const double l = particles.barycentric[4 * i + k];
+      if (!(l >= -1e-4 && l <= 1.0 + 1e-4))
         throw InputError(fmt::format("{}: /particles/body/barycentric[{}][{}] = {} is outside [0, 1] (tolerance 1e-4): "
                                      "the particle is outside its tetrahedron {}",
-                                     what, i, k, l[k], t));
-      sum += l[k];
+                                     what, i, k, l, t));
+      sum += l;
     }
     if (std::abs(sum - 1.0) > 1e-3)
       throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what,
                                    i, sum));
-    const Vec3 p = mesh.point(static_cast<std::size_t>(t), l);
-    const Vec3 stored{particles.position[3 * i], particles.position[3 * i + 1], particles.position[3 * i + 2]};
-    const double d = norm(p - stored);
-    if (d > worst) worst = d, worst_i = i;
   }
-  // float32 positions of a cell tens of µm from the origin carry ~1e-6 µm of rounding.
-  if (worst > position_tolerance_um)
-    throw InputError(fmt::format("{}: /particles/body/position[{}] is {:.3g} µm from where its tetrahedron and "
-                                 "barycentric coordinates put it in the previous deformation.h5 (allowed {} µm): the "
-                                 "texture and deformation files are not from the same run and step",
-                                 what, worst_i, worst, position_tolerance_um));
 }
 
 }  // namespace filogen::texture

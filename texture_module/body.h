@@ -16,9 +16,11 @@ namespace filogen::texture {
 
 /// Body particles, each carried by one tetrahedron at fixed barycentric coordinates. The position
 /// is always Σ λ_i v_i of the current mesh, so an advection step costs O(particles) and follows the
-/// piecewise-affine interpolation of the deformation exactly.
+/// piecewise-affine interpolation of the deformation exactly. The carriers (tet, barycentric) never
+/// change after seeding, so only step 0's texture.h5 stores them (schemas/texture.toml); the
+/// positions are recomputed from each step's mesh and not stored.
 struct BodyParticles {
-  std::vector<float> position;        ///< [n][3] µm (x, y, z)
+  std::vector<float> position;        ///< [n][3] µm (x, y, z) in the current mesh
   std::vector<std::int32_t> tet;      ///< [n] carrying tetrahedron
   std::vector<float> barycentric;     ///< [n][4] λ, Σ = 1, all in [0, 1]
   std::size_t size() const { return tet.size(); }
@@ -54,7 +56,6 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
 struct AdvectionStats {
   std::int64_t inverted_tetrahedra = 0;  ///< tetrahedra with volume ≤ 0 in the new mesh
   std::int64_t particles_in_inverted = 0;
-  double max_displacement_um = 0.0;
 };
 /// Moves every particle to Σ λ_i v_i of `next` (same topology as the mesh the particles were
 /// seeded in). Rule for degenerate motion: a particle never changes tetrahedron nor barycentric
@@ -64,14 +65,17 @@ struct AdvectionStats {
 /// combination of the inverted vertices (continuous in time, possibly outside the body's surface
 /// where the inverted tetrahedron pokes out) and is counted in `particles_in_inverted`; when the
 /// mesh untangles later, the particle is back where it belongs. Nothing is ever lost or created.
+/// `particles.position` is (re)computed; the carriers are not changed.
 void advect_body_particles(BodyParticles& particles, const TetMesh& next, int threads, AdvectionStats& stats);
 
-/// Checks particles read from a texture.h5 (`what` names the file): tetrahedron indices in
-/// [0, n_tetrahedra), barycentric coordinates in [−1e-4, 1 + 1e-4] summing to 1 within 1e-3, and
-/// positions equal to Σ λ_i v_i of `mesh` within `position_tolerance_um` (the previous step's
-/// mesh: otherwise the files are not from the same run). Throws InputError naming the dataset,
-/// the particle, the value and the allowed range.
-void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what,
-                          double position_tolerance_um = 1e-3);
+/// The largest vertex displacement between two meshes of one topology [µm]: a bound on every
+/// particle's displacement (each is a convex combination of its tetrahedron's vertices).
+double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next);
+
+/// Checks particle carriers read from a texture.h5 (`what` names the file): tetrahedron indices
+/// in [0, n_tetrahedra of `mesh`), barycentric coordinates in [−1e-4, 1 + 1e-4] summing to 1
+/// within 1e-3. Throws InputError naming the dataset, the particle, the value and the allowed
+/// range.
+void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what);
 
 }  // namespace filogen::texture

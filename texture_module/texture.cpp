@@ -117,16 +117,36 @@ Grid read_grid(const h5::Reader& r, const std::string& what) {
 
 BodyParticles read_body_particles(const h5::Reader& r) {
   BodyParticles b;
-  b.position = r.read<float>("/particles/body/position").data;
   b.tet = r.read<std::int32_t>("/particles/body/tetrahedron").data;
   b.barycentric = r.read<float>("/particles/body/barycentric").data;
   return b;
 }
 
+/// The file holding the body particle carriers that `previous` (a texture.h5) uses: the target of
+/// its links, or the file itself (step 0's, or one written by a module that stores them).
+std::filesystem::path carrier_file(const h5::Reader& previous) {
+  const auto tet = previous.link_target("/particles/body/tetrahedron");
+  const auto bary = previous.link_target("/particles/body/barycentric");
+  if (tet != bary)
+    throw InputError(fmt::format("{}: /particles/body/tetrahedron and /particles/body/barycentric are not stored "
+                                 "together (links to {} and {})",
+                                 previous.path().string(), tet ? tet->string() : "none", bary ? bary->string() : "none"));
+  return tet.value_or(previous.path());
+}
+
+/// `target` as a path relative to the folder of `file` (as an external link in `file` is stored),
+/// or absolute when no relative path exists.
+std::filesystem::path relative_to_folder_of(const std::filesystem::path& target, const std::filesystem::path& file) {
+  const auto folder = std::filesystem::absolute(file).parent_path();
+  const auto relative = std::filesystem::absolute(target).lexically_normal().lexically_relative(folder.lexically_normal());
+  return relative.empty() ? std::filesystem::absolute(target) : relative;
+}
+
 }  // namespace
 
 void write_texture(const std::filesystem::path& out, const h5::Provenance& provenance, const TextureFrame& f,
-                   double quantization, const std::vector<SolverSummary>& summaries) {
+                   double quantization, const std::vector<SolverSummary>& summaries,
+                   const std::optional<std::filesystem::path>& carriers_in) {
   const Grid& g = f.grid;
   h5::Writer w(out, FileKind::texture, provenance);
   const std::vector<std::size_t> shape = {static_cast<std::size_t>(g.n[2]), static_cast<std::size_t>(g.n[1]),
@@ -141,9 +161,14 @@ void write_texture(const std::filesystem::path& out, const h5::Provenance& prove
   w.write_attribute("/labels", "voxel_size_um", vs);
   w.write_attribute("/labels", "origin_um", origin);
   const std::size_t nb = f.body.size(), nf = f.filopodium_labels.size();
-  w.write("/particles/body/position", f.body.position, {nb, 3});
-  w.write("/particles/body/tetrahedron", f.body.tet, {nb});
-  w.write("/particles/body/barycentric", f.body.barycentric, {nb, 4});
+  if (carriers_in) {
+    const auto target = relative_to_folder_of(*carriers_in, out);
+    w.link("/particles/body/tetrahedron", target);
+    w.link("/particles/body/barycentric", target);
+  } else {
+    w.write("/particles/body/tetrahedron", f.body.tet, {nb});
+    w.write("/particles/body/barycentric", f.body.barycentric, {nb, 4});
+  }
   w.write("/particles/filopodia/position", f.filopodium_positions, {nf, 3});
   w.write("/particles/filopodia/label", f.filopodium_labels, {nf});
   for (const auto& s : summaries) w.write_solver(s);
@@ -198,7 +223,7 @@ void run(const ModuleInvocation& inv) {
     s.message = fmt::format("{} particles = Σ⌈Ĩ/Q⌉ over {} voxels of M_b (Q = {}), {} placed at their voxel centre after "
                             "8 jitters outside the body",
                             f.seeding.particles, f.stats.body_voxels, p.texture.quantization, f.seeding.at_centre);
-    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s});
+    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s}, std::nullopt);
     log_frame(inv, f);
   } else {
     const std::string prev_what = describe(inv, "prev-deformation"), tex_what = describe(inv, "texture");
@@ -217,6 +242,11 @@ void run(const ModuleInvocation& inv) {
                                    tex_what, previous.grid.voxel_um, p.texture.voxel_size_um));
     previous.body = read_body_particles(tex);
     check_body_particles(previous.body, prev, tex_what + " against " + prev_what);
+    const std::filesystem::path carriers = carrier_file(tex);
+    if (std::filesystem::weakly_canonical(carriers) == std::filesystem::weakly_canonical(inv.out))
+      throw UsageError(fmt::format("--out {} is the file that holds the body particle carriers this step links to: "
+                                   "write the step to its own file",
+                                   inv.out.string()));
     TextureFrame f = advance_texture(std::move(previous), mesh, branches, p, threads);
     SolverSummary s;
     s.name = "advection";
@@ -224,15 +254,16 @@ void run(const ModuleInvocation& inv) {
     s.residual = f.body.size() > 0 ? static_cast<double>(f.advection.particles_in_inverted) / static_cast<double>(f.body.size()) : 0.0;
     s.residual_unit = "fraction of particles in inverted tetrahedra";
     s.status = f.advection.inverted_tetrahedra == 0 ? SolverSummary::Status::converged : SolverSummary::Status::failed;
-    s.message = fmt::format("{} particles moved at fixed barycentric coordinates (max displacement {:.4f} µm); {} "
-                            "inverted tetrahedra carrying {} particles (kept at the same barycentric coordinates)",
-                            f.body.size(), f.advection.max_displacement_um, f.advection.inverted_tetrahedra,
+    s.message = fmt::format("{} particles moved at fixed barycentric coordinates (none farther than the largest vertex "
+                            "displacement, {:.4f} µm); {} inverted tetrahedra carrying {} particles (kept at the same "
+                            "barycentric coordinates)",
+                            f.body.size(), max_vertex_displacement_um(prev, mesh), f.advection.inverted_tetrahedra,
                             f.advection.particles_in_inverted);
     if (f.advection.inverted_tetrahedra > 0)
       log::warn("step {}: {} tetrahedra of the body mesh are inverted; their {} particles keep their barycentric "
                 "coordinates",
                 inv.step, f.advection.inverted_tetrahedra, f.advection.particles_in_inverted);
-    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s});
+    write_texture(inv.out, inv.provenance(), f, p.texture.quantization, {s}, carriers);
     log_frame(inv, f);
   }
   log::info("step {}: texture written to {} in {:.2f} s", inv.step, inv.out.string(), seconds_since(t0));

@@ -12,6 +12,8 @@
 // (frame.h, Eq. 13) on a field of view that follows the cell (frame.h). docs/texture.md has the
 // design and the measured figures.
 #pragma once
+#include <filesystem>
+#include <optional>
 #include <vector>
 
 #include "common/module_contract.h"
@@ -57,9 +59,12 @@ TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const s
                              const Params& params, int threads);
 
 /// Writes `f` as texture.h5 (schemas/texture.toml) atomically, with `summaries` and the
-/// /solver/field_of_view summary (grid, voxel counts, clipped particles, overlap voxels).
+/// /solver/field_of_view summary (grid, voxel counts, clipped particles, overlap voxels). The
+/// body particle carriers are written, or, with `carriers_in` (the texture.h5 that already holds
+/// the same carriers: step 0's), linked to that file by a path relative to `out`'s folder.
 void write_texture(const std::filesystem::path& out, const h5::Provenance& provenance, const TextureFrame& f,
-                   double quantization, const std::vector<SolverSummary>& summaries);
+                   double quantization, const std::vector<SolverSummary>& summaries,
+                   const std::optional<std::filesystem::path>& carriers_in);
 
 /// Produces the step's texture output from a validated invocation (common/module_contract.h).
 void run(const ModuleInvocation& invocation);

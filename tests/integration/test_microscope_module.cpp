@@ -44,7 +44,6 @@ void write_texture(const fs::path& file, std::int64_t step, const std::string& p
   w.write("/labels", labels, {nz, ny, nx});
   w.write_attribute("/labels", "voxel_size_um", {0.2, 0.2, 0.2});
   w.write_attribute("/labels", "origin_um", {-1.9, -3.9, -3.9});
-  w.write("/particles/body/position", std::vector<float>{}, {0, 3});
   w.write("/particles/body/tetrahedron", std::vector<std::int32_t>{}, {0});
   w.write("/particles/body/barycentric", std::vector<float>{}, {0, 4});
   w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});

@@ -53,9 +53,13 @@ class TextureModule : public ::testing::Test {
     return kTexture + " --params " + p.string() + " --step 0 --init --deformation " + def.string() + " --out " + out.string();
   }
   std::string step(const fs::path& p, const fs::path& prev, const fs::path& def, const fs::path& tex,
-                   const fs::path& out) const {
-    return kTexture + " --params " + p.string() + " --step 1 --prev-deformation " + prev.string() + " --deformation " +
-           def.string() + " --texture " + tex.string() + " --out " + out.string();
+                   const fs::path& out, int step = 1) const {
+    return kTexture + " --params " + p.string() + " --step " + std::to_string(step) + " --prev-deformation " +
+           prev.string() + " --deformation " + def.string() + " --texture " + tex.string() + " --out " + out.string();
+  }
+  std::string step2(const fs::path& p, const fs::path& prev, const fs::path& def, const fs::path& tex,
+                    const fs::path& out) const {
+    return step(p, prev, def, tex, out, 2);
   }
   TempDir dir_{"filogen-texture-module"};
 };
@@ -77,12 +81,15 @@ TEST_F(TextureModule, InitThenStepWritesTheSchemaAndFollowsTheCell) {
   const auto o0 = t0.attribute("/phantom", "origin_um"), o1 = t1.attribute("/phantom", "origin_um");
   EXPECT_NEAR(o1[2] - o0[2], 0.4, 1e-9);  // x: the 0.45 µm travel, to whole voxels
   EXPECT_NEAR(o1[0] - o0[0], 0.0, 1e-9);  // z: 0.06 µm rounds to no move
-  // Body particles: same number, same tetrahedra and barycentric coordinates; moved by the shift.
-  const auto b0 = t0.read<float>("/particles/body/position"), b1 = t1.read<float>("/particles/body/position");
-  ASSERT_EQ(b0.shape, b1.shape);
+  // Body particles: step 0's file holds the carriers, step 1's links to them (same values).
+  EXPECT_FALSE(t0.link_target("/particles/body/tetrahedron"));
+  EXPECT_EQ(t1.link_target("/particles/body/tetrahedron"), dir_ / "t0.h5");
+  EXPECT_EQ(t1.link_target("/particles/body/barycentric"), dir_ / "t0.h5");
+  const auto b0 = t0.read<std::int32_t>("/particles/body/tetrahedron"), b1 = t1.read<std::int32_t>("/particles/body/tetrahedron");
   EXPECT_GT(b0.dim(0), 1000u);
-  EXPECT_EQ(t0.read<std::int32_t>("/particles/body/tetrahedron").data, t1.read<std::int32_t>("/particles/body/tetrahedron").data);
-  for (std::size_t i = 0; i < b0.dim(0); i += 97) EXPECT_NEAR(b1.data[3 * i] - b0.data[3 * i], 0.45, 1e-5);
+  EXPECT_EQ(b0.data, b1.data);
+  EXPECT_EQ(t0.read<float>("/particles/body/barycentric").data, t1.read<float>("/particles/body/barycentric").data);
+  EXPECT_LT(fs::file_size(dir_ / "t1.h5"), fs::file_size(dir_ / "t0.h5") / 4);
   // Labels 0, 50, 100; the filopodium grew, so it has more particles.
   const auto l1 = t1.read<std::uint16_t>("/labels");
   EXPECT_EQ(std::set<std::uint16_t>(l1.data.begin(), l1.data.end()), (std::set<std::uint16_t>{0, 50, 100}));
@@ -128,11 +135,20 @@ TEST_F(TextureModule, BadInputsExitThreeWithAClearMessageAndWriteNothing) {
   r = run_command(init(p, dir_ / "empty.h5", dir_ / "out.h5"));
   EXPECT_EQ(r.exit_code, 3) << r.output;
   EXPECT_NE(r.output.find("body mesh is empty"), std::string::npos) << r.output;
-  // A previous texture that does not belong to the previous deformation (another body position).
-  write_deformation(dir_ / "d0b.h5", 0, sha, {1.0, 0, 0}, 1.0);
-  r = run_command(step(p, dir_ / "d0b.h5", dir_ / "d1.h5", dir_ / "t0.h5", dir_ / "out.h5"));
+  // A later step's links lead to step 0's file, whichever step it continues from; without that
+  // file the carriers are gone, and the error says where they were.
+  ASSERT_EQ(run_command(step(p, dir_ / "d0.h5", dir_ / "d1.h5", dir_ / "t0.h5", dir_ / "t1.h5")).exit_code, 0);
+  write_deformation(dir_ / "d2.h5", 2, sha, {0.2, 0.0, 0.0}, 1.3);
+  ASSERT_EQ(run_command(step2(p, dir_ / "d1.h5", dir_ / "d2.h5", dir_ / "t1.h5", dir_ / "t2.h5")).exit_code, 0);
+  EXPECT_EQ(h5::Reader(dir_ / "t2.h5", FileKind::texture).link_target("/particles/body/tetrahedron"), dir_ / "t0.h5");
+  fs::rename(dir_ / "t0.h5", dir_ / "t0-moved.h5");
+  r = run_command(step2(p, dir_ / "d1.h5", dir_ / "d2.h5", dir_ / "t1.h5", dir_ / "out.h5"));
   EXPECT_EQ(r.exit_code, 3) << r.output;
-  EXPECT_NE(r.output.find("not from the same run"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("/particles/body/tetrahedron is a link to /particles/body/tetrahedron in t0.h5"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "out.h5"));
+  fs::rename(dir_ / "t0-moved.h5", dir_ / "t0.h5");
   // Another voxel size than the run's previous texture.
   const fs::path other = dir_ / "other.toml";
   std::ofstream(other) << "[run]\nseed = 5\n[texture]\nvoxel_size_um = 0.25\n";

@@ -122,7 +122,15 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
   EXPECT_EQ(f.seeding.particles, expected);
   EXPECT_GT(expected, raster.inside);  // the cortex carries several per voxel
   // Positions are Σλv of their tetrahedron, λ ∈ [0, 1], and each particle stays in its voxel.
-  EXPECT_NO_THROW(check_body_particles(f.body, ellipsoid(), "test", 1e-5));
+  EXPECT_NO_THROW(check_body_particles(f.body, ellipsoid(), "test"));
+  constexpr double kFloat32PositionUm = 1e-5;
+  for (std::size_t i = 0; i < f.body.size(); ++i) {
+    const Vec3 p = ellipsoid().point(static_cast<std::size_t>(f.body.tet[i]),
+                                     {f.body.barycentric[4 * i], f.body.barycentric[4 * i + 1],
+                                      f.body.barycentric[4 * i + 2], f.body.barycentric[4 * i + 3]});
+    ASSERT_LT(norm(p - Vec3{f.body.position[3 * i], f.body.position[3 * i + 1], f.body.position[3 * i + 2]}),
+              kFloat32PositionUm);
+  }
   for (std::size_t i = 0; i < f.body.size(); ++i)
     for (std::size_t k = 0; k < 4; ++k) {
       ASSERT_GE(f.body.barycentric[4 * i + k], 0.0f);
@@ -216,7 +224,7 @@ TEST(Advection, AParticleOfAnInvertedTetrahedronKeepsItsBarycentricCoordinates) 
   EXPECT_NEAR(particles.position[2], 0.4f, 1e-6);
 }
 
-TEST(Advection, ParticlesOutsideEveryTetrahedronOrFromAnotherRunAreClearErrors) {
+TEST(Advection, ParticlesOutsideEveryTetrahedronOrOffItAreClearErrors) {
   const TetMesh& m = ellipsoid();
   BodyParticles bad;
   bad.position = {0, 0, 0};
@@ -237,13 +245,12 @@ TEST(Advection, ParticlesOutsideEveryTetrahedronOrFromAnotherRunAreClearErrors) 
   } catch (const InputError& e) {
     EXPECT_CONTAINS(e.what(), "/particles/body/barycentric[0][0] = 1.5");
   }
-  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.25f};
-  bad.position = {100.0f, 0.0f, 0.0f};
+  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.2f};
   try {
     check_body_particles(bad, m, "t");
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_CONTAINS(e.what(), "not from the same run");
+    EXPECT_CONTAINS(e.what(), "/particles/body/barycentric[0] sums to 0.95");
   }
 }
 

@@ -228,7 +228,7 @@ TEST(Schema, EveryKindHasItsLayout) {
     const FileSchema& s = schema(kind);
     EXPECT_EQ(s.kind, kind);
     EXPECT_EQ(s.file_name, to_string(kind) + ".h5");
-    EXPECT_EQ(s.version, 1);
+    EXPECT_EQ(s.version, kind == FileKind::texture ? 2 : 1);  // texture 2: carriers linked, no body positions
     EXPECT_FALSE(s.datasets.empty());
     EXPECT_FALSE(s.description.empty());
     for (const auto& d : s.datasets) EXPECT_EQ(s.find(d.path), &d);
@@ -345,7 +345,7 @@ TEST_P(RoundTrip, ToTextMentionsEveryDataset) {
   const fs::path file = make_valid_file(dir.path(), kind);
   const std::string text = validate_file(file, kind).to_text(file);
   EXPECT_CONTAINS(text, file.string());
-  EXPECT_CONTAINS(text, "valid " + to_string(kind) + " file (schema version 1)");
+  EXPECT_CONTAINS(text, "valid " + to_string(kind) + " file (schema version " + std::to_string(schema(kind).version) + ")");
   EXPECT_CONTAINS(text, "written by filogen-test 0.1.0-test, step 3");
   for (const DatasetSpec& spec : schema(kind).datasets) EXPECT_CONTAINS(text, spec.path);
 }
@@ -627,8 +627,8 @@ TEST(Validate, InfinityInAFloat32Dataset) {
   const fs::path file = make_valid_file(dir.path(), FileKind::texture);
   std::vector<float> v(kDim * 3, 1.0f);
   v[0] = std::numeric_limits<float>::infinity();
-  RawFile::open(file).overwrite<float>("/particles/body/position", v);
-  EXPECT_CONTAINS(input_error(file, FileKind::texture), "dataset /particles/body/position holds NaN or infinite values");
+  RawFile::open(file).overwrite<float>("/particles/filopodia/position", v);
+  EXPECT_CONTAINS(input_error(file, FileKind::texture), "dataset /particles/filopodia/position holds NaN or infinite values");
 }
 
 TEST(Validate, WrongKindRequested) {
@@ -929,8 +929,8 @@ TEST(H5Writer, CommitRefusesNonFiniteValuesOfItsOwnOutput) {
   EXPECT_CONTAINS(commit_error(FileKind::deformation, "/cell/vertices", v), "dataset /cell/vertices holds NaN or infinite values");
   std::vector<float> p(kDim * 3, 1.0f);
   p[5] = -std::numeric_limits<float>::infinity();
-  EXPECT_CONTAINS(commit_error(FileKind::texture, "/particles/body/position", p),
-                  "dataset /particles/body/position holds NaN or infinite values");
+  EXPECT_CONTAINS(commit_error(FileKind::texture, "/particles/filopodia/position", p),
+                  "dataset /particles/filopodia/position holds NaN or infinite values");
 }
 
 TEST(H5Writer, CommitRefusesIndicesOutOfRangeInItsOwnOutput) {
@@ -1025,7 +1025,7 @@ TEST(H5Reader, KeptDatasetsReadTheSameOnceAndAgain) {
   TempDir dir;
   const fs::path file = make_valid_file(dir.path(), FileKind::texture);
   h5::Reader r(file, FileKind::texture);
-  const DatasetSpec& pos = *schema(FileKind::texture).find("/particles/body/position");
+  const DatasetSpec& pos = *schema(FileKind::texture).find("/particles/filopodia/position");
   for (int i = 0; i < 2; ++i) {  // first from what validation kept, then from the file
     const auto a = r.read<float>(pos.path);
     EXPECT_EQ(a.shape, shape_of(pos, kDim));
@@ -1061,28 +1061,28 @@ TEST(H5Reader, ACallerThatReadsSomeDatasetsGetsThemCheckedAndNotTheOthers) {
   const fs::path file = make_valid_file(dir.path(), FileKind::texture);
   std::vector<float> v(kDim * 3, 1.0f);
   v[0] = std::numeric_limits<float>::infinity();
-  RawFile::open(file).overwrite<float>("/particles/body/position", v);
+  RawFile::open(file).overwrite<float>("/particles/filopodia/position", v);
   // The microscope reads /phantom only: bad particle values cannot reach its output.
   h5::Reader r(file, FileKind::texture, {"/phantom"});
   const DatasetSpec& phantom = *schema(FileKind::texture).find("/phantom");
   EXPECT_EQ(r.read<std::uint32_t>(phantom.path).data, contents<std::uint32_t>(phantom, kDim));
-  EXPECT_THROW(r.read<float>("/particles/body/position"), std::logic_error);  // its values were not checked
+  EXPECT_THROW(r.read<float>("/particles/filopodia/position"), std::logic_error);  // its values were not checked
   // A caller that reads the particles gets the error, and so does one that reads everything.
   try {
-    h5::Reader bad(file, FileKind::texture, {"/phantom", "/particles/body/position"});
+    h5::Reader bad(file, FileKind::texture, {"/phantom", "/particles/filopodia/position"});
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
-    EXPECT_CONTAINS(e.what(), "dataset /particles/body/position holds NaN or infinite values");
+    EXPECT_CONTAINS(e.what(), "dataset /particles/filopodia/position holds NaN or infinite values");
   }
-  EXPECT_CONTAINS(input_error(file, FileKind::texture), "dataset /particles/body/position holds NaN or infinite values");
+  EXPECT_CONTAINS(input_error(file, FileKind::texture), "dataset /particles/filopodia/position holds NaN or infinite values");
   // The structure of the unread datasets is still checked.
   fs::create_directories(dir.path() / "other");
   const fs::path other = make_valid_file(dir.path() / "other", FileKind::texture);
-  RawFile::open(other).remove("/particles/body/position");
+  RawFile::open(other).remove("/particles/filopodia/position");
   try {
     h5::Reader missing(other, FileKind::texture, {"/phantom"});
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
-    EXPECT_CONTAINS(e.what(), "dataset /particles/body/position is missing");
+    EXPECT_CONTAINS(e.what(), "dataset /particles/filopodia/position is missing");
   }
 }
