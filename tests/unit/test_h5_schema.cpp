@@ -1086,3 +1086,82 @@ TEST(H5Reader, ACallerThatReadsSomeDatasetsGetsThemCheckedAndNotTheOthers) {
     EXPECT_CONTAINS(e.what(), "dataset /particles/filopodia/position is missing");
   }
 }
+
+namespace {
+
+/// A texture.h5 with images of `shape` (a bright blob in one corner, zeros elsewhere) and, unless
+/// `carriers_in` is given, its own body particle carriers; with it, links to that file's.
+void write_texture_file(const fs::path& file, const std::array<std::size_t, 3>& shape,
+                        const std::optional<fs::path>& carriers_in = std::nullopt) {
+  h5::Writer w(file, FileKind::texture, test_provenance());
+  const std::vector<std::size_t> dims(shape.begin(), shape.end());
+  std::vector<std::uint32_t> phantom(shape[0] * shape[1] * shape[2], 0);
+  for (std::size_t z = 0; z < 3; ++z)
+    for (std::size_t y = 0; y < 5; ++y)
+      for (std::size_t x = 0; x < 4; ++x) phantom[(z * shape[1] + y) * shape[2] + x] = static_cast<std::uint32_t>(1 + z + y + x);
+  std::vector<std::uint16_t> labels(phantom.begin(), phantom.end());
+  for (const char* path : {"/phantom", "/labels"}) {
+    if (std::string(path) == "/phantom") w.write(path, phantom, dims);
+    else w.write(path, labels, dims);
+    w.write_attribute(path, "voxel_size_um", {0.1, 0.1, 0.1});
+    w.write_attribute(path, "origin_um", {0.0, 0.0, 0.0});
+  }
+  w.write_attribute("/phantom", "quantization", {64.0});
+  if (carriers_in) {
+    w.link("/particles/body/tetrahedron", *carriers_in);
+    w.link("/particles/body/barycentric", *carriers_in);
+  } else {
+    w.write("/particles/body/tetrahedron", std::vector<std::int32_t>{0, 1, 2}, {3});
+    w.write("/particles/body/barycentric", std::vector<float>(12, 0.25f), {3, 4});
+  }
+  w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
+  w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
+  w.commit();
+}
+
+}  // namespace
+
+TEST(H5Writer, CompressedImagesRoundTripAndTheirAllZeroChunksAreNotStored) {
+  TempDir dir;
+  // Extents that are not multiples of the 8 × 64 × 64 chunk: edge chunks are stored whole.
+  const std::array<std::size_t, 3> shape = {21, 130, 70};
+  write_texture_file(dir.path() / "texture.h5", shape);
+  const h5::Reader r(dir.path() / "texture.h5", FileKind::texture);
+  const auto phantom = r.read<std::uint32_t>("/phantom");
+  ASSERT_EQ(phantom.shape, (std::vector<std::size_t>{21, 130, 70}));
+  for (std::size_t z = 0; z < shape[0]; ++z)
+    for (std::size_t y = 0; y < shape[1]; ++y)
+      for (std::size_t x = 0; x < shape[2]; ++x) {
+        const std::uint32_t expected = z < 3 && y < 5 && x < 4 ? static_cast<std::uint32_t>(1 + z + y + x) : 0;
+        ASSERT_EQ(phantom.data[(z * shape[1] + y) * shape[2] + x], expected) << z << " " << y << " " << x;
+      }
+  // One of the 3 × 3 × 2 chunks holds the blob; the other 17 are not allocated.
+  const hid_t file = H5Fopen((dir.path() / "texture.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(file, "/phantom", H5P_DEFAULT);
+  hsize_t allocated = 0;
+  const hid_t space = H5Dget_space(ds);
+  H5Dget_num_chunks(ds, space, &allocated);
+  EXPECT_EQ(allocated, 1u);
+  H5Sclose(space);
+  H5Dclose(ds);
+  H5Fclose(file);
+}
+
+TEST(H5Writer, LinkedCarriersAreReadThroughTheLinkAndAMissingTargetIsNamed) {
+  TempDir dir;
+  fs::create_directories(dir.path() / "0000");
+  fs::create_directories(dir.path() / "0001");
+  write_texture_file(dir.path() / "0000" / "texture.h5", {4, 6, 5});
+  write_texture_file(dir.path() / "0001" / "texture.h5", {4, 6, 5}, fs::path("../0000/texture.h5"));
+  {
+    const h5::Reader r(dir.path() / "0001" / "texture.h5", FileKind::texture,
+                       {"/particles/body/tetrahedron", "/particles/body/barycentric"});
+    EXPECT_EQ(r.read<std::int32_t>("/particles/body/tetrahedron").data, (std::vector<std::int32_t>{0, 1, 2}));
+    EXPECT_EQ(r.read<float>("/particles/body/barycentric").data, std::vector<float>(12, 0.25f));
+    EXPECT_EQ(r.link_target("/particles/body/barycentric"), dir.path() / "0001" / "../0000/texture.h5");
+  }
+  fs::remove(dir.path() / "0000" / "texture.h5");
+  EXPECT_CONTAINS(input_error(dir.path() / "0001" / "texture.h5", FileKind::texture),
+                  "dataset /particles/body/tetrahedron is a link to /particles/body/tetrahedron in ../0000/texture.h5 "
+                  "(relative to this file's folder), which cannot be opened");
+}
