@@ -18,7 +18,7 @@
 //     (the physical limit), and our blur's ratio to it;
 //   - the Gaussian approximation's time per frame and its image error against the full model;
 //   - the module itself as the supervisor runs it, in process (argument parsing, validation of the
-//     texture.h5 input, which also holds the preset's ~1.6 M body particles, imaging, writing
+//     texture.h5 input, which also holds the carriers of the preset's ~1.6 M body particles, imaging, writing
 //     image.h5 and the TIFF atomically with fsync): the first frame fills OUT/cache, the next read it.
 // Usage: filogen-bench-microscope [--threads T] [--frames F]
 #include <fmt/format.h>
@@ -101,8 +101,10 @@ double relative_l2(const Volume& a, const Volume& b) {
   return std::sqrt(num / den);
 }
 
-/// `phantom` as a texture.h5 of `step` (counts = intensity / Q), with `body_particles` particles
-/// in a mesh of 16464 tetrahedra, as the texture module writes for the presets.
+/// `phantom` as a texture.h5 of `step` (counts = intensity / Q), with the carriers of
+/// `body_particles` particles in a mesh of 16464 tetrahedra, as the texture module writes for the
+/// presets at step 0 (later steps link to those: smaller files, the same work for the microscope,
+/// which reads /phantom only).
 void write_texture(const std::filesystem::path& file, const Volume& phantom, const Params& p, std::int64_t step,
                    const std::string& params_sha, std::size_t body_particles) {
   h5::Provenance prov;
@@ -129,13 +131,9 @@ void write_texture(const std::filesystem::path& file, const Volume& phantom, con
   w.write_attribute("/labels", "voxel_size_um", voxel);
   w.write_attribute("/labels", "origin_um", origin);
   Rng rng(1, "bench-microscope-particles", 0, 0);
-  std::vector<float> position(3 * body_particles), barycentric(4 * body_particles, 0.25f);
+  std::vector<float> barycentric(4 * body_particles, 0.25f);
   std::vector<std::int32_t> tetrahedron(body_particles);
-  for (std::size_t i = 0; i < body_particles; ++i) {
-    for (int a = 0; a < 3; ++a) position[3 * i + a] = static_cast<float>(rng.uniform(-5.0, 5.0));
-    tetrahedron[i] = static_cast<std::int32_t>(rng.below(16464));
-  }
-  w.write("/particles/body/position", position, {body_particles, 3});
+  for (std::size_t i = 0; i < body_particles; ++i) tetrahedron[i] = static_cast<std::int32_t>(rng.below(16464));
   w.write("/particles/body/tetrahedron", tetrahedron, {body_particles});
   w.write("/particles/body/barycentric", barycentric, {body_particles, 4});
   w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
