@@ -68,6 +68,7 @@ void run(const ModuleInvocation& inv) {
   apply_illumination(image, p.microscope.illumination_falloff);
   const std::vector<std::uint16_t> counts =
       expose(image, p.camera, static_cast<std::uint64_t>(p.run.seed), static_cast<std::uint64_t>(inv.step), threads);
+  const double t_camera = seconds_since(t0);
   const double max_count = std::ldexp(1.0, static_cast<int>(p.camera.bit_depth)) - 1.0;
   const auto saturated = std::count_if(counts.begin(), counts.end(), [&](std::uint16_t c) { return c >= max_count; });
   const double saturated_fraction = counts.empty() ? 0.0 : static_cast<double>(saturated) / static_cast<double>(counts.size());
@@ -79,6 +80,7 @@ void run(const ModuleInvocation& inv) {
     if (!inv.tiff->parent_path().empty()) std::filesystem::create_directories(inv.tiff->parent_path());
     tiff::write_imagej_tiff(*inv.tiff, counts.data(), image.shape, image.voxel_size_um);
   }
+  const double t_tiff = seconds_since(t0);
   h5::Writer w(inv.out, FileKind::image, inv.provenance());
   const std::vector<std::size_t> shape = {static_cast<std::size_t>(image.shape[0]), static_cast<std::size_t>(image.shape[1]),
                                           static_cast<std::size_t>(image.shape[2])};
@@ -102,8 +104,10 @@ void run(const ModuleInvocation& inv) {
   camera.message = saturated > 0 ? "some pixels are saturated" : "no saturated pixels";
   w.write_solver(camera);
   w.commit();
-  log::info("step {}: image {} × {} × {}, read {:.2f} s, PSF {:.2f} s, blur {:.2f} s, total {:.2f} s", inv.step,
-            image.shape[0], image.shape[1], image.shape[2], t_read, t_psf - t_read, t_blur - t_psf, seconds_since(t0));
+  log::info("step {}: image {} × {} × {}, read {:.2f} s, PSF {:.2f} s, blur {:.2f} s, camera {:.2f} s, TIFF {:.2f} s, "
+            "image.h5 {:.2f} s, total {:.2f} s",
+            inv.step, image.shape[0], image.shape[1], image.shape[2], t_read, t_psf - t_read, t_blur - t_psf,
+            t_camera - t_blur, t_tiff - t_camera, seconds_since(t0) - t_tiff, seconds_since(t0));
 }
 
 }  // namespace filogen::microscope

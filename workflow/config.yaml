@@ -36,8 +36,9 @@ threads: 2
 set: []
 
 # true: once a sequence is exported, delete its per-step geometry.h5, deformation.h5 and
-# texture.h5 (about 1.6 GB of a 30-frame preset sequence). Images, masks, tracks and exports stay,
-# but the run can then no longer be resumed, rerun or exported again (docs/workflow.md, "Size").
+# texture.h5 and its cache/ (about 0.2 GB of a 30-frame preset sequence). Images, masks, tracks and
+# exports stay, but the run can then no longer be resumed, rerun or exported again
+# (docs/workflow.md, "Size").
 delete_module_files: false
 
 # Per-job requests (Snakemake resources; the Slurm profile passes them to sbatch):

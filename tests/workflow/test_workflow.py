@@ -282,8 +282,8 @@ class TinyRun(unittest.TestCase):
             self.assertNotEqual((seq / "run/steps/0000/geometry.h5").stat().st_mtime_ns, first_step)
             check_tiny_dataset(self, tmp)
 
-            # delete_module_files: the per-step module files go, nothing is simulated again, the
-            # images, masks, exports and index stay.
+            # delete_module_files: the per-step module files and the caches go, nothing is simulated
+            # again, the images, masks, exports and index stay.
             done_before = (seq / "run.done").stat().st_mtime_ns
             r = run_snakemake(tmp, tiny_config(tmp, delete_module_files=True), "--cores", "2")
             self.assertEqual(r.returncode, 0)
@@ -292,7 +292,10 @@ class TinyRun(unittest.TestCase):
             self.assertEqual(len(runs), 4)
             for run in runs:
                 self.assertEqual(sorted(p.name for p in (run / "steps/0001").glob("*.h5")), ["image.h5"])
-                self.assertEqual(len((run.parent / "module_files_deleted").read_text().splitlines()), 6)
+                deleted = (run.parent / "module_files_deleted").read_text().splitlines()
+                self.assertEqual(len([d for d in deleted if "/steps/" in d]), 6)
+                self.assertTrue(any("/cache/" in d for d in deleted))  # the PSF and kernel caches
+                self.assertEqual(list((run / "cache").iterdir()), [])
             check_tiny_dataset(self, tmp)
 
 
