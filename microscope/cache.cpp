@@ -2,7 +2,10 @@
 #include "microscope/cache.h"
 
 #include <fmt/format.h>
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstring>
@@ -106,22 +109,31 @@ fs::path kernel_file(const fs::path& cache_dir, const std::string& key) {
 }
 }  // namespace
 
-bool read_kernel(const fs::path& cache_dir, const std::string& key, float* spectrum, std::size_t count) {
+MappedKernel::~MappedKernel() { ::munmap(base_, bytes_); }
+
+std::unique_ptr<MappedKernel> map_kernel(const fs::path& cache_dir, const std::string& key, std::size_t count) {
   const fs::path file = kernel_file(cache_dir, key);
-  std::ifstream in(file, std::ios::binary);
-  if (!in) return false;
-  char magic[sizeof(kKernelMagic)];
-  std::string stored(kKeyBytes, '\0');
+  const std::size_t header = sizeof(kKernelMagic) + kKeyBytes + sizeof(std::uint64_t);
+  const std::size_t bytes = header + 2 * count * sizeof(float);
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return nullptr;
+  struct stat st {};
+  void* base = MAP_FAILED;
+  if (::fstat(fd, &st) == 0 && static_cast<std::size_t>(st.st_size) == bytes)
+    base = ::mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+  ::close(fd);
+  if (base == MAP_FAILED) return nullptr;
+  const char* p = static_cast<const char*>(base);
   std::uint64_t stored_count = 0;
-  in.read(magic, sizeof(magic));
-  in.read(stored.data(), static_cast<std::streamsize>(kKeyBytes));
-  in.read(reinterpret_cast<char*>(&stored_count), sizeof(stored_count));
-  if (!in || std::memcmp(magic, kKernelMagic, sizeof(magic)) != 0 || stored != key || stored_count != count) return false;
-  in.read(reinterpret_cast<char*>(spectrum), static_cast<std::streamsize>(2 * count * sizeof(float)));
-  if (!in || in.peek() != std::char_traits<char>::eof()) return false;
+  std::memcpy(&stored_count, p + sizeof(kKernelMagic) + kKeyBytes, sizeof(stored_count));
+  if (std::memcmp(p, kKernelMagic, sizeof(kKernelMagic)) != 0 ||
+      std::memcmp(p + sizeof(kKernelMagic), key.data(), kKeyBytes) != 0 || stored_count != count) {
+    ::munmap(base, bytes);
+    return nullptr;
+  }
   std::error_code ec;  // most recently used: evicted last
   fs::last_write_time(file, fs::file_time_type::clock::now(), ec);
-  return true;
+  return std::make_unique<MappedKernel>(base, bytes, reinterpret_cast<const float*>(p + header));
 }
 
 void write_kernel(const fs::path& cache_dir, const std::string& key, const float* spectrum, std::size_t count) {

@@ -17,6 +17,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -36,10 +37,27 @@ std::string kernel_key(const Psf& psf, const std::array<std::int64_t, 3>& padded
 /// How many kernel spectra a cache folder keeps (the least recently used is evicted).
 constexpr std::size_t kKernelCacheEntries = 6;
 
-/// Reads `count` complex floats (interleaved re, im) for `key` from cache_dir/kernel-<key>.bin
-/// into `spectrum` and marks the file as used; false when the file is absent, of another key or
-/// of another size (`spectrum` may then hold part of it: recompute it).
-bool read_kernel(const std::filesystem::path& cache_dir, const std::string& key, float* spectrum, std::size_t count);
+/// A kernel spectrum mapped read-only from its cache file (no copy, no fresh memory: the pages
+/// are the page cache's).
+class MappedKernel {
+ public:
+  MappedKernel(void* base, std::size_t bytes, const float* spectrum) : base_(base), bytes_(bytes), spectrum_(spectrum) {}
+  ~MappedKernel();
+  MappedKernel(const MappedKernel&) = delete;
+  MappedKernel& operator=(const MappedKernel&) = delete;
+  /// `count` complex floats, interleaved (re, im).
+  const float* spectrum() const { return spectrum_; }
+
+ private:
+  void* base_;
+  std::size_t bytes_;
+  const float* spectrum_;
+};
+
+/// The `count` complex floats stored for `key` in cache_dir/kernel-<key>.bin, mapped, and the file
+/// marked as used; nullptr when the file is absent, of another key or of another size.
+std::unique_ptr<MappedKernel> map_kernel(const std::filesystem::path& cache_dir, const std::string& key,
+                                         std::size_t count);
 /// Writes them to cache_dir/kernel-<key>.bin and evicts the least recently used kernels beyond
 /// kKernelCacheEntries; a failure (full disk) is only logged.
 void write_kernel(const std::filesystem::path& cache_dir, const std::string& key, const float* spectrum,

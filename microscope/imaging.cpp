@@ -66,7 +66,8 @@ struct FftConvolver::Plans {
   fftwf_plan forward = nullptr, inverse = nullptr;
   float* real = nullptr;
   fftwf_complex* spectrum = nullptr;
-  fftwf_complex* kernel = nullptr;
+  fftwf_complex* kernel = nullptr;            // computed here, or
+  std::unique_ptr<MappedKernel> cached_kernel;  // mapped from the cache folder
   std::size_t real_size = 0, complex_size = 0;
 };
 
@@ -94,8 +95,7 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   plans_->complex_size = static_cast<std::size_t>(pz * py * pxc);
   plans_->real = fftwf_alloc_real(plans_->real_size);
   plans_->spectrum = fftwf_alloc_complex(plans_->complex_size);
-  plans_->kernel = fftwf_alloc_complex(plans_->complex_size);
-  if (!plans_->real || !plans_->spectrum || !plans_->kernel)
+  if (!plans_->real || !plans_->spectrum)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
   {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
@@ -134,11 +134,14 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   // cache folder keeps it.
   const std::string key =
       cache_dir ? kernel_key(psf, padded_, threads, measured_plans ? "measure" : "estimate") : std::string();
-  auto* kernel = reinterpret_cast<float*>(plans_->kernel);
-  if (cache_dir && read_kernel(*cache_dir, key, kernel, plans_->complex_size)) {
+  if (cache_dir && (plans_->cached_kernel = map_kernel(*cache_dir, key, plans_->complex_size))) {
     kernel_from_cache_ = true;
     return;
   }
+  plans_->kernel = fftwf_alloc_complex(plans_->complex_size);
+  if (!plans_->kernel)
+    throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
+  auto* kernel = reinterpret_cast<float*>(plans_->kernel);
   std::fill(plans_->real, plans_->real + plans_->real_size, 0.0f);
   const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
   for (std::int64_t z = 0; z < psf.shape[0]; ++z)
@@ -192,9 +195,11 @@ void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64
   }
   std::fill(r + idx(padded_, shape_[0], 0, 0), r + idx(padded_, pz, 0, 0), 0.0f);
   fftwf_execute_dft_r2c(plans_->forward, r, plans_->spectrum);
+  const float* kernel = plans_->cached_kernel ? plans_->cached_kernel->spectrum()
+                                             : reinterpret_cast<const float*>(plans_->kernel);
   for (std::size_t i = 0; i < plans_->complex_size; ++i) {
     const float a = plans_->spectrum[i][0], b = plans_->spectrum[i][1];
-    const float c = plans_->kernel[i][0], d = plans_->kernel[i][1];
+    const float c = kernel[2 * i], d = kernel[2 * i + 1];
     plans_->spectrum[i][0] = a * c - b * d;
     plans_->spectrum[i][1] = a * d + b * c;
   }
