@@ -95,7 +95,8 @@ struct Pipeline {
     const auto t0 = Clock::now();
     call(Module::deformation, deformation::run,
          {"--step", std::to_string(n), "--deformation", file(n - 1, "deformation.h5").string(), "--geometry",
-          file(n, "geometry.h5").string(), "--out", file(n, "deformation.h5").string()});
+          file(n, "geometry.h5").string(), "--out", file(n, "deformation.h5").string(), "--cache-dir",
+          (dir / "cache").string()});
     return seconds_since(t0);
   }
 };
@@ -112,15 +113,17 @@ double global_step_s(const StepSettings& s) { return s.coupling.step_s * static_
 
 /// `base` with the nominal internal step h (shortened to divide ΔT, as step_settings does) and
 /// the body factorization policy.
-StepSettings with_step(StepSettings s, double h_s, bool reuse_factorization) {
+StepSettings with_step(StepSettings s, double h_s, BodyFactorization factorization) {
   const double dt = global_step_s(s);
   s.internal_steps = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(dt / h_s - 1e-9)));
   s.coupling.step_s = dt / static_cast<double>(s.internal_steps);
-  s.coupling.reuse_body_factorization = reuse_factorization;
+  s.coupling.body_factorization = factorization;
   return s;
 }
 
-const char* factorization_name(bool reuse) { return reuse ? "per_global_step" : "per_internal_step"; }
+const char* factorization_name(BodyFactorization f) {
+  return f == BodyFactorization::per_run ? "per_run" : f == BodyFactorization::per_global_step ? "per_global_step" : "per_internal_step";
+}
 
 /// Positions of every filopodium tree node (all filopodia, file order) for the beam states `beams`.
 std::vector<Eigen::Vector3d> tree_positions(const StepProblem& problem, const std::vector<FilopodiumBody>& beams,
@@ -205,7 +208,7 @@ Run simulate(const StepProblem& problem, const StepSettings& settings, int repea
 void internal_step_table(const StepProblem& problem, const std::vector<double>& steps_s, double reference_h_s,
                          int repeats) {
   const auto& base = problem.settings;
-  const Run ref = simulate(problem, with_step(base, reference_h_s, false), 1);
+  const Run ref = simulate(problem, with_step(base, reference_h_s, BodyFactorization::per_internal_step), 1);
   const auto start_nodes = tree_positions(problem, problem.beams, problem.x0);
   const auto tips = tree_tips(problem);
   double tip_max = 0.0;
@@ -225,16 +228,20 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
   std::optional<Run> preset_run;
   Stats finest;  // node error of the smallest h (for the reference's own error)
   for (double h : steps_s)
-    for (bool reuse : {true, false}) {
-      Run r = simulate(problem, with_step(base, h, reuse), repeats);
+    for (const BodyFactorization reuse :
+         {BodyFactorization::per_run, BodyFactorization::per_global_step, BodyFactorization::per_internal_step}) {
+      // per_run: the rest-state factor is made by the first repeat and read from the cache folder
+      // by the next, as in a run (the best of the repeats is kept).
+      Run r = simulate(problem, with_step(base, h, reuse), reuse == BodyFactorization::per_run ? repeats + 1 : repeats);
       const Stats node = point_stats(r.nodes, ref.nodes);
       const Stats body = vertex_stats(r.result.x, ref.result.x);
       std::printf("  %7g  %-17s  %8.3f  %7.3f  %6lld  %6lld  %11.2e  %11.2e  %11.2e  %11.2e  %8d\n", h,
                   factorization_name(reuse), r.wall_s, r.cpu_s, static_cast<long long>(r.result.report.steps),
                   static_cast<long long>(r.result.report.rejected_steps), node.max, node.rms, body.rms, body.max,
                   r.result.inverted);
-      if (h == *std::min_element(steps_s.begin(), steps_s.end()) && !reuse) finest = node;
-      if (std::abs(h - base.coupling.step_s) < 1e-12 && reuse == base.coupling.reuse_body_factorization)
+      if (h == *std::min_element(steps_s.begin(), steps_s.end()) && reuse == BodyFactorization::per_internal_step)
+        finest = node;
+      if (std::abs(h - base.coupling.step_s) < 1e-12 && reuse == base.coupling.body_factorization)
         preset_run = std::move(r);
     }
   const double h_min = *std::min_element(steps_s.begin(), steps_s.end());
@@ -404,7 +411,7 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
   std::printf("  reference mesh %.2g um; %zu sample points (vertices and tet centroids of the %.2g um mesh inside every mesh); h = %g s, "
               "%s; reference RMS displacement %.3f um, RMS deformation %.4f um\n",
               reference_um, X.size(), runs.front().mesh_size_um, settings.coupling.step_s,
-              factorization_name(settings.coupling.reuse_body_factorization), u_rms, d_rms);
+              factorization_name(settings.coupling.body_factorization), u_rms, d_rms);
   std::printf("  %9s  %8s  %8s  %8s  %8s  %8s  %6s  %6s  %21s  %21s  %8s\n", "size [um]", "vertices", "tets",
               "mesh [s]", "wall [s]", "cpu [s]", "steps", "redone", "displ. RMS/max um", "deform. RMS/max um", "rel. def");
   for (const auto& m : runs) {
@@ -482,13 +489,15 @@ int main(int argc, char** argv) {
   for (std::size_t k = 0; k < pipelines.size(); ++k) {
     const Pipeline& pl = pipelines[k];
     const Params params = load_params(pl.params);
-    const h5::Reader geometry(pl.file(1, "geometry.h5"), FileKind::geometry);
-    const h5::Reader previous(pl.file(0, "deformation.h5"), FileKind::deformation);
-    const StepProblem problem = load_step_problem(params, geometry, &previous, 1);
+    // The last step of the pipeline: the body has turned and moved away from its rest state.
+    const h5::Reader geometry(pl.file(frames, "geometry.h5"), FileKind::geometry);
+    const h5::Reader previous(pl.file(frames - 1, "deformation.h5"), FileKind::deformation);
+    StepProblem problem = load_step_problem(params, geometry, &previous, frames);
+    problem.settings.coupling.factor_cache_dir = pl.dir / "cache";
 
-    std::printf("\nInternal step h, %s, step 1 of the pipeline (ΔT = %g s, preset h = %g s, %s): wall time of "
+    std::printf("\nInternal step h, %s, step %d of the pipeline (ΔT = %g s, preset h = %g s, %s): wall time of "
                 "advance() and the error after ΔT against the reference, over filopodium tree nodes and body vertices\n",
-                presets[k].name, global_step_s(problem.settings), params.deformation.internal_step_s,
+                presets[k].name, frames, global_step_s(problem.settings), params.deformation.internal_step_s,
                 params.deformation.body_factorization.c_str());
     internal_step_table(problem, steps_s, reference_h_s, repeats);
     std::fflush(stdout);

@@ -212,7 +212,7 @@ struct DeformationParams {
   double coupling_tolerance_um = 1e-4;        ///< Gauss–Seidel tolerance on the base constraint
   std::int64_t coupling_max_iterations = 200; ///< Gauss–Seidel iteration limit
   double medium_viscosity_pa_s = 1e-3;        ///< η of the medium around the cell (water: 1e-3 Pa·s)
-  std::string body_factorization = "per_global_step";  ///< per_global_step | per_internal_step
+  std::string body_factorization = "per_run";  ///< per_run | per_global_step | per_internal_step (deformation_module/coupled_system.h)
 
   double young_modulus_filopodium_pn_per_um2() const { return young_modulus_filopodium_kpa * 1000.0; }
   double young_modulus_cell_pn_per_um2() const { return young_modulus_cell_kpa * 1000.0; }
@@ -245,8 +245,9 @@ struct DeformationParams {
     v(medium_viscosity_pa_s, "medium_viscosity_pa_s",
       "η: viscosity of the medium; drag on body and filopodia [Pa·s] (water: 1e-3)", Range::positive());
     v(body_factorization, "body_factorization",
-      "factorize the body matrix once per global step (frozen Jacobian, fast) or at every internal step (reference)",
-      Choices{{"per_global_step", "per_internal_step"}});
+      "factorize the body matrix once per run at the rest state (kept in OUT/cache, fastest), once per global step "
+      "(frozen Jacobian) or at every internal step (reference)",
+      Choices{{"per_run", "per_global_step", "per_internal_step"}});
   }
   void check() const;
 };

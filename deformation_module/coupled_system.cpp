@@ -2,10 +2,14 @@
 #include "deformation_module/coupled_system.h"
 
 #include <Eigen/Cholesky>
+#include <fmt/format.h>
+#include <suitesparse/cholmod.h>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 
 #include "common/error.h"
+#include "common/sha256.h"
 #include "common/log.h"
 #include "deformation_module/loads.h"
 #include "deformation_module/rotation.h"
@@ -77,7 +81,7 @@ struct CoupledSystem::Impl {
   Eigen::SparseMatrix<double> body_A;
   LinearizedObject body_lo;
   /// The body factorization (and the compliance columns A_c⁻¹ H_cᵀ made with it). With
-  /// reuse_body_factorization it is kept for the whole `integrate` interval (see step()).
+  /// per_global_step it is kept for the whole `integrate` interval, with per_run for the run (see step()).
   struct BodyFactor {
     SparseCholesky solver{SparseCholesky::Kind::body};
     bool factorized = false;
@@ -87,7 +91,11 @@ struct CoupledSystem::Impl {
     Eigen::MatrixXd Wc;      // H_c A_c⁻¹ H_cᵀ in the factor's frame, 6m × 6m (made with C)
     bool has_compliance = false;
     std::vector<Eigen::Matrix3d> base_rotation;  // base tetrahedra's rotations (factor's frame) for C
+    bool rest_state = false;  // per_run: made at the rest state, kept across integrate() calls
   };
+  /// per_run: makes `factor` the rest-state factor, read from the cache folder when it holds the
+  /// one of this exact matrix, else factorized (and saved there).
+  void use_rest_factor(const Handle& handle);
   BodyFactor factor;
   int analyses = 0, factorizations = 0;
   std::vector<SparseCholesky> tree_solvers;
@@ -120,6 +128,50 @@ CoupledSystem::CoupledSystem(const TetBody& body, Eigen::VectorXd x, Eigen::Vect
     s.tree_mass.push_back(f.tree.lumped_mass());
     s.tree_drag.push_back(f.tree.lumped_drag(settings.viscosity_pn_s_per_um2));
   }
+}
+
+void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
+  LinearizedObject rest;
+  rest.mass = body_mass;
+  rest.drag = body_drag;
+  const Eigen::VectorXd X = body.rest_positions();
+  body.internal_forces_and_stiffness(X, rest.g, rest.K);
+  for (const std::int32_t vtx : handle.vertices)
+    for (int c = 0; c < 3; ++c) rest.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
+  rest.f = Eigen::VectorXd::Zero(X.size());
+  Eigen::SparseMatrix<double> A;
+  Eigen::VectorXd b;
+  implicit_euler_system(rest, Eigen::VectorXd::Zero(X.size()), settings.step_s, settings.damping, &A, b);
+  // The key is the matrix itself (and the factor's format and CHOLMOD's version).
+  Sha256 key_hash;
+  key_hash.update(fmt::format("body factor v1 | CHOLMOD {}.{}.{} | n {} nnz {} |", CHOLMOD_MAIN_VERSION,
+                              CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION, A.rows(), A.nonZeros()));
+  key_hash.update(reinterpret_cast<const char*>(A.outerIndexPtr()), sizeof(int) * static_cast<std::size_t>(A.outerSize() + 1));
+  key_hash.update(reinterpret_cast<const char*>(A.innerIndexPtr()), sizeof(int) * static_cast<std::size_t>(A.nonZeros()));
+  key_hash.update(reinterpret_cast<const char*>(A.valuePtr()), sizeof(double) * static_cast<std::size_t>(A.nonZeros()));
+  const std::string key = key_hash.hex_digest();
+  const auto file = settings.factor_cache_dir
+                        ? std::optional(*settings.factor_cache_dir / fmt::format("body-factor-{}.bin", key.substr(0, 16)))
+                        : std::nullopt;
+  if (!(file && factor.solver.load(*file, key, A))) {
+    factor.solver.factorize(A, "cell body (rest state)");
+    ++factorizations;
+    ++times.factorizations;
+    if (file) {
+      try {
+        std::filesystem::create_directories(file->parent_path());
+        factor.solver.save(*file, key);
+      } catch (const std::exception& e) {
+        log::warn("the body's rest-state factor is not cached: {}", e.what());
+      }
+    }
+  }
+  analyses = factor.solver.analyses();
+  factor.factorized = true;
+  factor.rest_state = true;
+  factor.h = settings.step_s;
+  factor.x_ref = X;
+  factor.has_compliance = false;
 }
 
 CoupledSystem::~CoupledSystem() = default;
@@ -216,11 +268,23 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
                                   (stiffness_weight(step) * std::max(lo.K.coeff(i, i), 1e-300)));
     return worst < kNegligibleInertia;
   };
-  const bool refactor = !s.settings.reuse_body_factorization || !factor.factorized ||
-                        (h != factor.h && !(scalable(h) && scalable(factor.h)));
+  bool refactor;
+  if (s.settings.body_factorization == BodyFactorization::per_run && (!factor.factorized || factor.rest_state) &&
+      scalable(h) && scalable(s.settings.step_s)) {
+    if (!factor.factorized) {
+      lap(s.times.body_assembly);
+      s.use_rest_factor(handle);
+      lap(s.times.body_factorization);
+    }
+    refactor = false;
+  } else {
+    refactor = s.settings.body_factorization == BodyFactorization::per_internal_step || !factor.factorized ||
+               (h != factor.h && !(scalable(h) && scalable(factor.h)));
+  }
   implicit_euler_system(lo, s.v, h, s.settings.damping, refactor ? &s.body_A : nullptr, b);
   lap(s.times.body_assembly);
   if (refactor) {
+    factor.rest_state = false;
     factor.solver.factorize(s.body_A, "cell body");
     factor.factorized = true;
     factor.h = h;
@@ -391,7 +455,10 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
   const double h_nominal = s.settings.step_s;
   IntegrationReport out;
   s.times = PhaseTimes{};
-  s.factor.factorized = false;  // one factorization per interval at most (unless h cannot be scaled)
+  // One factorization per interval at most (unless h cannot be scaled); per_run keeps the rest
+  // state's. The bases may differ from the last interval's: the compliance is made anew.
+  if (!s.factor.rest_state) s.factor.factorized = false;
+  s.factor.has_compliance = false;
   Eigen::VectorXd f;
   double t = 0.0, h = first_step_s > 0.0 ? std::clamp(first_step_s, h_nominal * kSmallestStepFraction, h_nominal) : h_nominal;
   while (t < duration * (1.0 - 1e-12)) {

@@ -21,8 +21,10 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "deformation_module/beam.h"
@@ -63,19 +65,36 @@ struct Handle {
   double stiffness_pn_per_um = 0.0;      ///< per vertex
 };
 
+enum class BodyFactorization {
+  /// At every internal step, at its start state: the linearized implicit Euler itself (the
+  /// reference of the benchmark).
+  per_internal_step,
+  /// Once per `integrate` (one global step ΔT), at its start state.
+  per_global_step,
+  /// Once per run, at the rest state (rest positions, handle springs, the nominal h): the body of
+  /// a cell deforms gently (a few % strain), so K(x) ≈ R K(X) Rᵀ with R the best-fit rotation,
+  /// and the factor is computed once and read from `factor_cache_dir` by every later step.
+  /// Falls back to per_global_step when the mass and drag terms are not negligible (the factor
+  /// could not be scaled to other steps).
+  per_run,
+};
+
 struct CouplingSettings {
   double step_s = 0.5;                   ///< h
   RayleighDamping damping;
   double viscosity_pn_s_per_um2 = 1e-3;  ///< η of the medium (water: 1e-3 Pa·s)
   double tolerance_um = 1e-4;            ///< Gauss–Seidel stops when every predicted violation is below this
   std::int64_t max_iterations = 200;
-  /// Factorize the body's implicit-Euler matrix once per `integrate` instead of at every
-  /// internal step (a shorter step of the step control reuses it scaled, see step()). The forces stay exact; only the Jacobian of
-  /// the step is frozen at the interval's start (a Rosenbrock-W-like implicit Euler), so the
-  /// quasi-static state reached is the same, the path to it slightly different (see the
-  /// convergence table in docs/benchmarks/deformation.txt). The compliance W uses the same
-  /// factor, so the coupling stays exactly consistent with the step taken.
-  bool reuse_body_factorization = true;
+  /// When the body's implicit-Euler matrix A is factorized. Reusing a factor: the forces stay
+  /// exact, only the Jacobian of the step is frozen (a Rosenbrock-W-like implicit Euler), in the
+  /// body's best-fit rotated frame and scaled for a shorter step (see step()), so the quasi-static
+  /// state reached is the same and the path to it slightly different (the convergence table in
+  /// docs/benchmarks/deformation.txt). The compliance W uses the same factor, so the coupling
+  /// stays exactly consistent with the step taken.
+  BodyFactorization body_factorization = BodyFactorization::per_global_step;
+  /// per_run: where the rest-state factor is kept between processes (OUT/cache; none: kept for
+  /// this object's lifetime only). A file is used only for the exact matrix it was made from.
+  std::optional<std::filesystem::path> factor_cache_dir;
 };
 
 /// What one internal step did (worst case over the constraints).

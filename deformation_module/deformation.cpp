@@ -243,7 +243,9 @@ StepSettings step_settings(const Params& p) {
   s.coupling.viscosity_pn_s_per_um2 = p.deformation.viscosity_pn_s_per_um2();
   s.coupling.tolerance_um = p.deformation.coupling_tolerance_um;
   s.coupling.max_iterations = p.deformation.coupling_max_iterations;
-  s.coupling.reuse_body_factorization = p.deformation.body_factorization == "per_global_step";
+  s.coupling.body_factorization = p.deformation.body_factorization == "per_run"          ? BodyFactorization::per_run
+                                  : p.deformation.body_factorization == "per_global_step" ? BodyFactorization::per_global_step
+                                                                                          : BodyFactorization::per_internal_step;
   return s;
 }
 
@@ -352,6 +354,7 @@ void run(const ModuleInvocation& inv) {
                                  p.deformation.internal_step_s, p.run.delta_t_s));
   StepProblem problem =
       load_step_problem(p, inv.open("geometry"), inv.init ? nullptr : &inv.open("deformation"), inv.step);
+  problem.settings.coupling.factor_cache_dir = inv.cache_dir;  // per_run: the rest-state factor
   const TetBody& body = problem.body;
   Output out;
   out.body = &body;

@@ -2,8 +2,11 @@
 #include "deformation_module/sparse_cholesky.h"
 
 #include <Eigen/CholmodSupport>
+#include <cstring>
+#include <fstream>
 #include <vector>
 
+#include "common/atomic_file.h"
 #include "common/error.h"
 
 // CHOLMOD's BLAS (OpenBLAS) and OpenMP threads are set to one: on the matrices here (a few
@@ -25,9 +28,24 @@ void single_threaded_dense_kernels() {
 }
 }  // namespace
 
+/// Eigen's CHOLMOD wrapper with access to its factor, to save and restore it.
+class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix<double>, Eigen::Lower> {
+ public:
+  const cholmod_factor* factor() const { return m_cholmodFactor; }
+  /// Takes ownership of a complete numeric factor `L`, as if factorize() had made it.
+  void adopt(cholmod_factor* L) {
+    if (m_cholmodFactor) cholmod_free_factor(&m_cholmodFactor, &cholmod());
+    m_cholmodFactor = L;
+    m_isInitialized = true;
+    m_info = Eigen::Success;
+    m_analysisIsOk = true;
+    m_factorizationIsOk = true;
+  }
+};
+
 struct SparseCholesky::Impl {
   Kind kind;
-  Eigen::CholmodDecomposition<Eigen::SparseMatrix<double>, Eigen::Lower> solver;
+  CholmodWithFactor solver;
   std::vector<int> outer, inner;  // the analysed pattern
   int analyses = 0, factorizations = 0;
 };
@@ -68,6 +86,96 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
   if (s.solver.info() != Eigen::Success)
     throw Error(ExitCode::numerical, what + ": the implicit-Euler matrix is not positive definite (CHOLMOD " +
                                          "status " + std::to_string(s.solver.cholmod().status) + ")");
+}
+
+namespace {
+constexpr char kFactorMagic[8] = {'F', 'G', 'C', 'H', 'O', 'L', '0', '1'};
+constexpr std::size_t kFactorKeyBytes = 64;
+
+template <class T>
+void append_array(std::string& out, const void* data, std::size_t count) {
+  out.append(static_cast<const char*>(data), count * sizeof(T));
+}
+}  // namespace
+
+void SparseCholesky::save(const std::filesystem::path& file, const std::string& key) const {
+  const cholmod_factor* L = impl_->solver.factor();
+  if (impl_->kind != Kind::body || !L || !L->is_super || L->xtype != CHOLMOD_REAL || L->itype != CHOLMOD_INT ||
+      key.size() != kFactorKeyBytes)
+    throw std::logic_error("SparseCholesky::save: no supernodal real factor to save, or a key that is not 64 hex digits");
+  std::string out(kFactorMagic, sizeof(kFactorMagic));
+  out += key;
+  const std::uint64_t header[] = {L->n, L->minor, L->nsuper, L->ssize, L->xsize, L->maxcsize, L->maxesize,
+                                  static_cast<std::uint64_t>(L->ordering), static_cast<std::uint64_t>(L->is_ll),
+                                  static_cast<std::uint64_t>(L->is_monotonic)};
+  append_array<std::uint64_t>(out, header, std::size(header));
+  append_array<int>(out, L->Perm, L->n);
+  append_array<int>(out, L->ColCount, L->n);
+  append_array<int>(out, L->super, L->nsuper + 1);
+  append_array<int>(out, L->pi, L->nsuper + 1);
+  append_array<int>(out, L->px, L->nsuper + 1);
+  append_array<int>(out, L->s, L->ssize);
+  append_array<double>(out, L->x, L->xsize);
+  write_file_atomically(file, out);
+}
+
+bool SparseCholesky::load(const std::filesystem::path& file, const std::string& key, const Eigen::SparseMatrix<double>& A) {
+  Impl& s = *impl_;
+  if (s.kind != Kind::body || key.size() != kFactorKeyBytes) return false;
+  std::ifstream in(file, std::ios::binary | std::ios::ate);
+  if (!in) return false;
+  const auto file_size = static_cast<std::uint64_t>(in.tellg());
+  in.seekg(0);
+  constexpr std::size_t kHeaderWords = 10;
+  char magic[sizeof(kFactorMagic)];
+  std::string stored(kFactorKeyBytes, '\0');
+  std::uint64_t h[kHeaderWords];
+  in.read(magic, sizeof(magic));
+  in.read(stored.data(), static_cast<std::streamsize>(kFactorKeyBytes));
+  in.read(reinterpret_cast<char*>(h), sizeof(h));
+  if (!in || std::memcmp(magic, kFactorMagic, sizeof(magic)) != 0 || stored != key) return false;
+  const std::uint64_t n = h[0], nsuper = h[2], ssize = h[3], xsize = h[4];
+  if (n != static_cast<std::uint64_t>(A.rows()) || h[1] != n || h[8] != 1 || nsuper == 0 || nsuper > n) return false;
+  const std::uint64_t expected = sizeof(magic) + kFactorKeyBytes + sizeof(h) +
+                                 sizeof(int) * (2 * n + 3 * (nsuper + 1) + ssize) + sizeof(double) * xsize;
+  if (file_size != expected) return false;
+  cholmod_common& c = s.solver.cholmod();
+  cholmod_factor* L = cholmod_allocate_factor(n, &c);  // Perm and ColCount of size n
+  if (!L) return false;
+  L->nsuper = nsuper;
+  L->ssize = ssize;
+  L->xsize = xsize;
+  L->maxcsize = h[5];
+  L->maxesize = h[6];
+  L->ordering = static_cast<int>(h[7]);
+  L->is_ll = 1;
+  L->is_super = 1;
+  L->is_monotonic = static_cast<int>(h[9]);
+  L->xtype = CHOLMOD_REAL;
+  L->minor = n;
+  L->super = cholmod_malloc(nsuper + 1, sizeof(int), &c);
+  L->pi = cholmod_malloc(nsuper + 1, sizeof(int), &c);
+  L->px = cholmod_malloc(nsuper + 1, sizeof(int), &c);
+  L->s = cholmod_malloc(ssize, sizeof(int), &c);
+  L->x = cholmod_malloc(xsize, sizeof(double), &c);
+  auto take = [&](void* to, std::size_t bytes) { in.read(static_cast<char*>(to), static_cast<std::streamsize>(bytes)); };
+  if (L->super && L->pi && L->px && L->s && L->x) {
+    take(L->Perm, n * sizeof(int));
+    take(L->ColCount, n * sizeof(int));
+    take(L->super, (nsuper + 1) * sizeof(int));
+    take(L->pi, (nsuper + 1) * sizeof(int));
+    take(L->px, (nsuper + 1) * sizeof(int));
+    take(L->s, ssize * sizeof(int));
+    take(L->x, xsize * sizeof(double));
+  }
+  if (!L->super || !L->pi || !L->px || !L->s || !L->x || !in) {
+    cholmod_free_factor(&L, &c);
+    return false;
+  }
+  s.solver.adopt(L);
+  s.outer.assign(A.outerIndexPtr(), A.outerIndexPtr() + A.outerSize() + 1);
+  s.inner.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+  return true;
 }
 
 Eigen::VectorXd SparseCholesky::solve(const Eigen::VectorXd& b) const { return impl_->solver.solve(b); }

@@ -5,6 +5,7 @@
 #pragma once
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -30,6 +31,16 @@ class SparseCholesky {
   void factorize(const Eigen::SparseMatrix<double>& A, const std::string& what);
   Eigen::VectorXd solve(const Eigen::VectorXd& b) const;
   Eigen::MatrixXd solve(const Eigen::MatrixXd& B) const;
+
+  /// Writes the numeric factor (body kind: CHOLMOD's supernodal LLᵀ) to `file` atomically, tagged
+  /// with `key`, so that another process can load() it instead of factorizing the same matrix.
+  /// Throws IoError; std::logic_error before factorize() or for the tree kind.
+  void save(const std::filesystem::path& file, const std::string& key) const;
+  /// Reads a factor save() wrote for `key` as the factorization of `A` (whose pattern later
+  /// factorize() calls compare against); false, and nothing changed, when the file is absent,
+  /// damaged, or of another key or size. The solves are then bit-identical to those after
+  /// factorize(A) in the process that saved it.
+  bool load(const std::filesystem::path& file, const std::string& key, const Eigen::SparseMatrix<double>& A);
 
   int analyses() const;
   int factorizations() const;

@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // Implicit Euler, base coupling and the hard cases of issue #4 (items 7 and 8).
 #include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
 
 #include <cmath>
 
@@ -447,6 +450,66 @@ TEST(CoupledSystemStepControl, AGivenFirstStepAvoidsRedoingItAndIsReported) {
   EXPECT_EQ(warm.first_step_s, cold.first_step_s);
   EXPECT_LT(warm.rejected_steps, cold.rejected_steps);
   EXPECT_EQ(relax(100.0).first_step_s, cold.first_step_s);  // clamped to the nominal h, then as cold
+}
+
+// per_run factorizes the rest-state matrix once and reads it back in later processes. Four
+// "frames" of 5 s that move the body 0.4 µm and turn it by 60° (through a handle on every vertex)
+// while a tip force bends a filopodium: the result stays within a small fraction of the motion
+// of the reference (a fresh factorization at every internal step), and a second run that finds
+// the factor in the cache folder factorizes nothing and gives the same numbers bit for bit.
+TEST(CoupledSystemFactorization, PerRunFollowsTheReferenceAndReadsItsFactorBack) {
+  // Error / largest displacement, body and tip: ~1e-7 here (a stiff handle makes the motion
+  // quasi-static, where every factorization gives the same state); the benchmark measures
+  // the preset scenes (docs/benchmarks/deformation.txt).
+  constexpr double kRelativeToMotion = 1e-5;
+  const auto cache = std::filesystem::temp_directory_path() / ("filogen-per-run-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(cache);
+  struct Result {
+    Eigen::VectorXd x;
+    Eigen::Vector3d tip;
+    int factorizations;
+  };
+  auto simulate = [&](BodyFactorization mode) {
+    Scene s;
+    const auto tet = nearest_tet(*s.body, s.x, Eigen::Vector3d(3.5, 0, 0));
+    auto f = straight_filopodium(tet_centroid(*s.body, s.x, tet), Eigen::Vector3d::UnitX(), 8, 4.0, 0.2,
+                                 filopodium_material(), tet, *s.body, s.x);
+    f.external.segment<3>(0) = Eigen::Vector3d(0, 2.0, 1.0);
+    CouplingSettings cs;
+    cs.step_s = 0.5;
+    cs.damping = {0.1, 0.1};
+    cs.tolerance_um = 1e-5;
+    cs.body_factorization = mode;
+    if (mode == BodyFactorization::per_run) cs.factor_cache_dir = cache;
+    CoupledSystem sys(*s.body, s.x, Eigen::VectorXd::Zero(s.x.size()), {f}, cs);
+    Handle h = hold_everything(*s.body, s.x, 1e4);
+    const std::vector<Eigen::Vector3d> rest = s.body->rest_vertices();
+    for (int frame = 0; frame < 4; ++frame) {
+      auto loads = [&](double fraction, const Eigen::VectorXd& x, Eigen::VectorXd& g, Handle& handle) {
+        g.setZero(x.size());
+        const double t = (frame + fraction) / 4.0;
+        const Eigen::Matrix3d R = exp_map(Eigen::Vector3d(0, 0, M_PI / 3 * t));
+        for (std::size_t i = 0; i < handle.vertices.size(); ++i)
+          handle.targets[i] = R * rest[i] + Eigen::Vector3d(0.4 * t, 0, 0);
+      };
+      sys.integrate(5.0, loads, h);
+    }
+    const auto& out = sys.filopodia()[0];
+    return Result{sys.body_positions(), out.state.position[0], sys.body_factorizations()};
+  };
+  const Result reference = simulate(BodyFactorization::per_internal_step);
+  const Result first = simulate(BodyFactorization::per_run);
+  const Result again = simulate(BodyFactorization::per_run);
+  EXPECT_EQ(first.factorizations, 1);
+  EXPECT_EQ(again.factorizations, 0);  // read from the cache folder
+  EXPECT_EQ(again.x, first.x);
+  EXPECT_EQ(again.tip, first.tip);
+  Scene s;
+  const double body_motion = (reference.x - s.x).cwiseAbs().maxCoeff();
+  ASSERT_GT(body_motion, 2.0);  // the 60° turn of an 8 µm box
+  EXPECT_LT((first.x - reference.x).cwiseAbs().maxCoeff(), kRelativeToMotion * body_motion);
+  EXPECT_LT((first.tip - reference.tip).norm(), kRelativeToMotion * body_motion);
+  std::filesystem::remove_all(cache);
 }
 
 }  // namespace

@@ -183,6 +183,48 @@ TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
   EXPECT_LT((A * chol.solve(rhs) - rhs).norm(), 1e-9 * rhs.norm());
 }
 
+TEST(SparseCholesky, ASavedBodyFactorLoadsBackAndSolvesBitForBit) {
+  // The implicit-Euler matrix of a box body; its factor saved, loaded in another solver (as
+  // another process would), and used for solves and for a refactorization of the same pattern.
+  const TetBody b = box();
+  LinearizedObject o;
+  b.internal_forces_and_stiffness(b.rest_positions(), o.g, o.K);
+  o.mass = Eigen::VectorXd::Constant(o.g.size(), 1e-6);
+  o.drag = Eigen::VectorXd::Constant(o.g.size(), 1e-3);
+  o.f = Eigen::VectorXd::Zero(o.g.size());
+  Eigen::SparseMatrix<double> A;
+  Eigen::VectorXd rhs;
+  implicit_euler_system(o, Eigen::VectorXd::Zero(o.g.size()), 5.0, {0.1, 0.1}, &A, rhs);
+  SparseCholesky made(SparseCholesky::Kind::body);
+  made.factorize(A, "body");
+  const fs::path file = fs::temp_directory_path() / ("filogen-factor-" + std::to_string(getpid()) + ".bin");
+  const std::string key(64, 'a'), other(64, 'b');
+  made.save(file, key);
+  const Eigen::VectorXd x = Eigen::VectorXd::LinSpaced(A.rows(), -1, 1);
+  Eigen::MatrixXd X(A.rows(), 3);
+  X << x, x.reverse(), Eigen::VectorXd::Ones(A.rows());
+  {
+    SparseCholesky loaded(SparseCholesky::Kind::body);
+    ASSERT_TRUE(loaded.load(file, key, A));
+    EXPECT_EQ(loaded.solve(x), made.solve(x));  // bit for bit
+    EXPECT_EQ(loaded.solve(X), made.solve(X));
+    EXPECT_EQ(loaded.factorizations(), 0);
+    // A refactorization of the same pattern reuses the loaded analysis.
+    Eigen::SparseMatrix<double> A2 = A;
+    A2 *= 2.0;
+    loaded.factorize(A2, "body");
+    made.factorize(A2, "body");
+    EXPECT_EQ(loaded.analyses(), 0);
+    EXPECT_LT((loaded.solve(x) - made.solve(x)).norm(), 1e-12 * made.solve(x).norm());
+  }
+  SparseCholesky fresh(SparseCholesky::Kind::body);
+  EXPECT_FALSE(fresh.load(file, other, A));                         // another key
+  EXPECT_FALSE(fresh.load(fs::path(file).concat(".none"), key, A));  // no file
+  fs::resize_file(file, fs::file_size(file) - 8);                     // damaged
+  EXPECT_FALSE(fresh.load(file, key, A));
+  fs::remove(file);
+}
+
 TEST(TetBodyUnits, StaticResponseIsTheSameInSIAndInMicronPiconewtonUnits) {
   // A box clamped at x = −4 with a shear load at x = +4, in µm/pN (E = 5e4 pN/µm²) and in m/N
   // (E = 5e4 Pa, lengths 1e-6, forces 1e-12): displacements agree after scaling.
