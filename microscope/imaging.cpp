@@ -322,6 +322,13 @@ std::int64_t aliasing_free_period(std::int64_t signal_begin, std::int64_t signal
   return std::max({out_end - out_begin, out_end - blur_begin, blur_end - out_begin});
 }
 
+std::int64_t fft_ladder_size(std::int64_t n) {
+  // {4, 5, 6, 7} · 2^a: steps of at most 25 %, all of them sizes FFTW transforms fast.
+  for (std::int64_t scale = 1;; scale *= 2)
+    for (std::int64_t c : {4, 5, 6, 7})
+      if (c * scale >= n) return c * scale;
+}
+
 BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>& kernel_shape) {
   BlurRegion r;
   r.signal = signal_box(phantom, {0, 0, 0});
@@ -332,7 +339,7 @@ BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>&
     r.box.end[a] = std::min(phantom.shape[a], r.signal.end[a] + k - 1 - k / 2);
     const std::int64_t shortest = aliasing_free_period(r.signal.begin[a] - r.box.begin[a], r.signal.end[a] - r.box.begin[a],
                                                        0, r.box.shape()[a], k);
-    r.period[a] = (shortest + kBoxQuantum - 1) / kBoxQuantum * kBoxQuantum;
+    r.period[a] = fft_ladder_size(shortest);
   }
   return r;
 }

@@ -150,6 +150,20 @@ TEST(Convolution, TheShortAliasingFreePeriodGivesTheLinearConvolutionInsideAndAt
   }
 }
 
+TEST(Convolution, TheFftLadderHasFewFastSizesAtMostAQuarterApart) {
+  EXPECT_EQ(fft_ladder_size(1), 4);
+  EXPECT_EQ(fft_ladder_size(97), 112);
+  EXPECT_EQ(fft_ladder_size(112), 112);
+  EXPECT_EQ(fft_ladder_size(113), 128);
+  EXPECT_EQ(fft_ladder_size(300), 320);
+  for (std::int64_t n = 4; n < 5000; ++n) {
+    const std::int64_t m = fft_ladder_size(n);
+    ASSERT_GE(m, n);
+    ASSERT_LE(m, (n * 5 + 3) / 4) << n;  // at most 25 % above
+    ASSERT_EQ(FftConvolver::fast_size(m), m);
+  }
+}
+
 TEST(Convolution, AliasingFreePeriod) {
   // Kernel of 9 taps (reach 4 each way). Signal [4, 16) in a box [0, 20) grown by the reach: P = 20.
   EXPECT_EQ(aliasing_free_period(4, 16, 0, 20, 9), 20);
