@@ -18,9 +18,11 @@
 //     (the physical limit), and our blur's ratio to it;
 //   - the Gaussian approximation's time per frame and its image error against the full model;
 //   - the module itself as the supervisor runs it, in process (argument parsing, validation of the
-//     texture.h5 input, which also holds the carriers of the preset's ~1.6 M body particles, imaging, writing
-//     image.h5 and the TIFF atomically with fsync): the first frame fills OUT/cache, the next read it.
-// Usage: filogen-bench-microscope [--threads T] [--frames F]
+//     texture.h5 input, which also holds the carriers of the preset's ~1.6 M body particles, imaging,
+//     writing image.h5 and the TIFF atomically with fsync), over `--run-frames` frames whose
+//     filopodia reach a different length each, so the FFT grid changes as in a run and a new grid
+//     computes its kernel spectrum (OUT/cache as the module keeps it).
+// Usage: filogen-bench-microscope [--threads T] [--frames F] [--run-frames N]
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -28,6 +30,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <set>
 #include <thread>
 
 #include "common/h5.h"
@@ -166,10 +169,11 @@ Volume camera_signal(const Volume& blurred, const Volume& phantom, const Params&
 int main(int argc, char** argv) {
   filogen::enable_huge_pages(argv);  // as the modules run (common/huge_pages.h)
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  int frames = 3;
+  int frames = 3, run_frames = 10;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--frames")) frames = std::atoi(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--run-frames")) run_frames = std::max(2, std::atoi(argv[i + 1]));
   }
   struct Preset {
     const char* name;
@@ -250,7 +254,9 @@ int main(int argc, char** argv) {
         (void)counts;
       }
     }
-    // The module, in process, on texture.h5 files of this phantom.
+    // The module, in process, over the frames of a run: the filopodia reach a different length
+    // every frame (between half and all of the preset's), so the signal box and the FFT grid
+    // change as in a run, and a new grid costs a kernel spectrum.
     const auto run_dir = std::filesystem::temp_directory_path() / "filogen-bench-microscope-run";
     std::filesystem::remove_all(run_dir);
     std::filesystem::create_directories(run_dir / "cache");
@@ -259,21 +265,32 @@ int main(int argc, char** argv) {
     const std::string sha = sha256_file(params_file);
     constexpr std::size_t kPresetBodyParticles = 1600000;  // docs/benchmarks/texture.txt
     std::vector<double> module_frames;
-    for (int f = 1; f <= frames; ++f) {
+    std::set<std::array<std::int64_t, 3>> grids;
+    double texture_mb = 0.0;
+    for (int f = 1; f <= run_frames; ++f) {
+      const double reach = preset.filopodia_um * (0.5 + 0.5 * std::fmod(0.618034 * f, 1.0));
+      const Volume frame_phantom = synthetic_phantom(p, preset.initial_filopodia_um, reach, static_cast<std::uint64_t>(f));
+      const BlurRegion r = blur_region(frame_phantom, psf.shape);
+      grids.insert({FftConvolver::fast_size(r.period[0]), FftConvolver::fast_size(r.period[1]),
+                    FftConvolver::fast_size(r.period[2])});
       const auto texture = run_dir / fmt::format("texture{}.h5", f);
-      write_texture(texture, phantom, p, f, sha, kPresetBodyParticles);
+      write_texture(texture, frame_phantom, p, f, sha, kPresetBodyParticles);
+      texture_mb = static_cast<double>(std::filesystem::file_size(texture)) / 1e6;
       module_frames.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(f), "--texture",
                                            texture.string(), "--out", (run_dir / "image.h5").string(), "--tiff",
                                            (run_dir / "t.tif").string(), "--cache-dir", (run_dir / "cache").string(),
                                            "--log-level", "warn"}));
+      std::filesystem::remove(texture);
     }
-    std::string list;
-    for (double t : module_frames) list += fmt::format(" {:.3f}", t);
-    const double later = frames > 1 ? *std::min_element(module_frames.begin() + 1, module_frames.end()) : module_frames[0];
-    fmt::print("module (parse + validate texture.h5 of {:.0f} MB + image + write image.h5 and TIFF, in process), per "
-               "frame:{} s; caches read: best {:.3f} s = {:.0f}x faster than Table II's {} s\n",
-               static_cast<double>(std::filesystem::file_size(run_dir / "texture1.h5")) / 1e6, list, later,
-               preset.paper_s / later, preset.paper_s);
+    std::vector<double> later(module_frames.begin() + 1, module_frames.end());  // frame 1 computes the PSF
+    std::sort(later.begin(), later.end());
+    double mean = 0.0;
+    for (double t : later) mean += t / static_cast<double>(later.size());
+    fmt::print("module over {} frames of a run (parse + validate texture.h5 of {:.0f} MB + image + write image.h5 and "
+               "TIFF, in process; {} FFT grids, so {} kernel spectra computed): frames 2-{} mean {:.3f} s = {:.0f}x, "
+               "median {:.3f} s = {:.0f}x faster than Table II's {} s\n",
+               run_frames, texture_mb, grids.size(), grids.size(), run_frames, mean, preset.paper_s / mean,
+               later[later.size() / 2], preset.paper_s / later[later.size() / 2], preset.paper_s);
     std::filesystem::remove_all(run_dir);
   }
   std::filesystem::remove_all(cache);
