@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // Reuse across the invocations of a run (one process per frame): the PSF and the convolution
 // kernel's spectrum, kept in the run's cache folder (OUT/cache, `--cache-dir`) next to the FFTW
-// wisdom. On the presets they cost 0.04–0.05 s (PSF) and 0.04 s (the kernel's forward FFT and
-// scaling on a 125 × 250 × 300 grid) per frame, a quarter of a microscope invocation.
+// wisdom. On the presets they cost 0.04–0.05 s (PSF) and 0.03–0.05 s (the kernel's forward FFT
+// and scaling on a ~100 × 220 × 320 grid) per frame; a cached kernel is mapped read-only from its
+// file (map_kernel), not copied.
 //
 // Exactness: a cached value is the one this executable computed from the same inputs, so a run
 // gives bit-identical images with or without its cache. The key of a PSF is a SHA-256 of every

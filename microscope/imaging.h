@@ -35,7 +35,7 @@ struct Volume {
 /// from it when an earlier invocation left it there (microscope/cache.h) and saved to it
 /// otherwise. Planning: a measured plan from the wisdom file (cache folder/fftw3f.wisdom) if it
 /// holds one for this size; otherwise, with `measure`, FFTW_MEASURE — ~6 s for the
-/// overexpressing preset's 125 × 250 × 300 grid here, for transforms ~12% faster — saved to the
+/// overexpressing preset's 125 × 250 × 300 grid of an earlier version here, for transforms ~12% faster — saved to the
 /// wisdom file for later steps and runs; otherwise FFTW_ESTIMATE (no planning time). Estimated
 /// plans give bit-identical results for any thread count (checked for 1 and 2 threads); measured
 /// plans are chosen by timing, so a rerun elsewhere may differ in the last bits.
