@@ -223,7 +223,6 @@ Handle untimed(hid_t property_class) {
   return p;
 }
 
-/// Creates the groups along `path` (all but its last component) that do not exist yet.
 // Compressed images (the compress = true datasets of the schemas, all [z][y][x]): chunks of
 // kImageChunk voxels, shuffle + deflate level 1, compressed on all threads and written with
 // H5Dwrite_chunk; a chunk of zeros only is not written at all (HDF5 leaves it unallocated and any
@@ -247,6 +246,12 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
   const std::size_t elements = chunk[0] * chunk[1] * chunk[2];
   // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
   constexpr std::int64_t kBatch = 256;
+  // The first voxel (z, y, x) of chunk number c, chunks numbered in row-major order.
+  auto chunk_origin = [&](std::int64_t c) {
+    const auto u = static_cast<hsize_t>(c);
+    return std::array<hsize_t, 3>{u / (n_chunks[1] * n_chunks[2]) * chunk[0], (u / n_chunks[2]) % n_chunks[1] * chunk[1],
+                                  u % n_chunks[2] * chunk[2]};
+  };
   std::vector<std::vector<Bytef>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
   std::atomic<bool> failed{false};
   for (std::int64_t first = 0; first < total; first += kBatch) {
@@ -254,16 +259,15 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
     parallel_for(count, default_threads(), [&](std::int64_t k) {
       std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
-      const auto c = static_cast<hsize_t>(first + k);
-      const hsize_t cz = c / (n_chunks[1] * n_chunks[2]), cy = (c / n_chunks[2]) % n_chunks[1], cx = c % n_chunks[2];
+      const auto [z0, y0, x0] = chunk_origin(first + k);
       // The chunk at full size (HDF5 stores edge chunks whole), zero beyond the dataset's extent.
       std::vector<T> values(elements, T{});
       bool any = false;
-      for (hsize_t z = 0; z < chunk[0] && cz * chunk[0] + z < dims[0]; ++z)
-        for (hsize_t y = 0; y < chunk[1] && cy * chunk[1] + y < dims[1]; ++y) {
-          const T* row = data + ((cz * chunk[0] + z) * dims[1] + cy * chunk[1] + y) * dims[2] + cx * chunk[2];
+      const hsize_t width = std::min(chunk[2], dims[2] - x0);
+      for (hsize_t z = 0; z < chunk[0] && z0 + z < dims[0]; ++z)
+        for (hsize_t y = 0; y < chunk[1] && y0 + y < dims[1]; ++y) {
+          const T* row = data + ((z0 + z) * dims[1] + y0 + y) * dims[2] + x0;
           T* to = values.data() + (z * chunk[1] + y) * chunk[2];
-          const hsize_t width = std::min(chunk[2], dims[2] - cx * chunk[2]);
           for (hsize_t x = 0; x < width; ++x) any |= (to[x] = row[x]) != T{};
         }
       if (!any) return;  // left unallocated: read back as the fill value 0
@@ -282,15 +286,14 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
     for (std::int64_t k = 0; k < count; ++k) {
       const std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       if (out.empty()) continue;
-      const auto c = static_cast<hsize_t>(first + k);
-      const hsize_t offset[3] = {c / (n_chunks[1] * n_chunks[2]) * chunk[0], (c / n_chunks[2]) % n_chunks[1] * chunk[1],
-                                 c % n_chunks[2] * chunk[2]};
-      if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset, out.size(), out.data()) < 0) return false;
+      const std::array<hsize_t, 3> offset = chunk_origin(first + k);
+      if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset.data(), out.size(), out.data()) < 0) return false;
     }
   }
   return true;
 }
 
+/// Creates the groups along `path` (all but its last component) that do not exist yet.
 bool create_parent_groups(hid_t file, const std::string& path) {
   std::size_t pos = path.find('/', 1);
   while (pos != std::string::npos) {
@@ -377,10 +380,9 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   Handle dcpl = untimed(H5P_DATASET_CREATE);
   const bool nonempty = count > 0;
   const bool chunked = spec->compress && dims.size() == 3 && nonempty;
-  const std::array<hsize_t, 3> chunk = {std::min<hsize_t>(dims.size() == 3 ? dims[0] : 1, kImageChunk[0]),
-                                        std::min<hsize_t>(dims.size() == 3 ? dims[1] : 1, kImageChunk[1]),
-                                        std::min<hsize_t>(dims.size() == 3 ? dims[2] : 1, kImageChunk[2])};
+  std::array<hsize_t, 3> chunk{};
   if (chunked) {
+    for (std::size_t a = 0; a < 3; ++a) chunk[a] = std::min(dims[a], kImageChunk[a]);
     H5Pset_chunk(dcpl.get(), 3, chunk.data());
     H5Pset_shuffle(dcpl.get());
     H5Pset_deflate(dcpl.get(), kDeflateLevel);
@@ -563,7 +565,6 @@ template Array<std::int32_t> Reader::read(const std::string&) const;
 template Array<std::uint32_t> Reader::read(const std::string&) const;
 template Array<std::uint16_t> Reader::read(const std::string&) const;
 template Array<std::uint8_t> Reader::read(const std::string&) const;
-
 
 std::vector<double> Reader::attribute(const std::string& dataset, const std::string& name) const {
   Handle ds(H5Oopen(impl_->file.get(), dataset.c_str(), H5P_DEFAULT), H5Oclose);

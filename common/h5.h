@@ -88,8 +88,9 @@ class Reader {
   /// Opens `file` for a caller that reads only the datasets `used`: every dataset gets the
   /// structural checks, but only those in `used` have their values read, checked and kept (the
   /// compressed ones too), so nothing is read that the caller does not need — e.g. the
-  /// microscope reads /phantom, not the particles of a texture.h5. Reading a dataset not in
-  /// `used` later gives its values unchecked. Throws InputError.
+  /// microscope reads /phantom, not the particles of a texture.h5. read<T>() of a dataset not in
+  /// `used` is a programming error (std::logic_error): its values were not checked. Throws
+  /// InputError.
   Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used);
   ~Reader();
   Reader(Reader&&) noexcept;
