@@ -169,19 +169,15 @@ FftConvolver::~FftConvolver() {
   fftwf_free(plans_->kernel);
 }
 
-void FftConvolver::convolve(const float* in, float* out) {
-  convolve_sub_box(in, shape_, {0, 0, 0}, out, shape_, {0, 0, 0});
-}
+void FftConvolver::convolve(const float* in, float* out) { convolve_sub_box(in, shape_, {0, 0, 0}, out); }
 
 void FftConvolver::convolve_box(const Volume& in, const std::array<std::int64_t, 3>& begin, Volume& out) {
   if (out.shape != shape_) throw std::logic_error("convolve_box: the output is not of the convolver's shape");
-  convolve_sub_box(in.data.data(), in.shape, begin, out.data.data(), out.shape, {0, 0, 0});
+  convolve_sub_box(in.data.data(), in.shape, begin, out.data.data());
 }
 
 void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                                    const std::array<std::int64_t, 3>& begin, float* out,
-                                    const std::array<std::int64_t, 3>& out_shape,
-                                    const std::array<std::int64_t, 3>& out_begin) {
+                                    const std::array<std::int64_t, 3>& begin, float* out) {
   float* r = plans_->real;
   // The box, and zeros in the padding only: every float of the grid is written once.
   const std::int64_t pz = padded_[0], px = padded_[2];
@@ -207,7 +203,7 @@ void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64
   for (std::int64_t z = 0; z < shape_[0]; ++z)
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
       const float* from = r + idx(padded_, z, y, 0);
-      float* to = out + idx(out_shape, z + out_begin[0], y + out_begin[1], out_begin[2]);
+      float* to = out + idx(shape_, z, y, 0);
       // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
       for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
     }
@@ -355,12 +351,12 @@ Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optio
   out.voxel_size_um = phantom.voxel_size_um;
   for (std::size_t a = 0; a < 3; ++a)
     out.origin_um[a] = phantom.origin_um[a] + static_cast<double>(region.box.begin[a]) * phantom.voxel_size_um[a];
-  out.data.resize(static_cast<std::size_t>(out.size()));  // every voxel is written below
   if (region.signal.empty()) return out;
   if (const auto separable = separable_factors(psf)) {
     convolve_separable(phantom, region.box, *separable, threads, out);
     return out;
   }
+  out.data.resize(static_cast<std::size_t>(out.size()));  // every voxel is written below
   FftConvolver conv(psf, region.box.shape(), threads, cache_dir, measure, region.period);
   log::debug("blur: signal + PSF reach {} × {} × {} of the phantom's {} × {} × {}, FFT grid {} × {} × {}, kernel "
              "spectrum {}",

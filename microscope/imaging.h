@@ -67,11 +67,10 @@ class FftConvolver {
   static std::int64_t fast_size(std::int64_t n);
 
  private:
-  /// The convolution of the constructor's shape read from `in` at `in_begin` and written to
-  /// `out` at `out_begin`, both row-major volumes of their own shapes.
+  /// The convolution of the constructor's shape read from `in` (row-major, `in_shape`) at
+  /// `in_begin` and written to `out` (row-major, the constructor's shape).
   void convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                        const std::array<std::int64_t, 3>& in_begin, float* out,
-                        const std::array<std::int64_t, 3>& out_shape, const std::array<std::int64_t, 3>& out_begin);
+                        const std::array<std::int64_t, 3>& in_begin, float* out);
   struct Plans;
   std::unique_ptr<Plans> plans_;
   std::array<std::int64_t, 3> shape_{}, padded_{};
