@@ -69,6 +69,16 @@ Eigen::Matrix<double, 6, 1> violation(const Eigen::Vector3d& r, const Eigen::Mat
   return d;
 }
 
+/// The handle's springs to their targets at the end of the step, on the body at `x`:
+/// g += k (x − T), K += k I on every handle vertex.
+void add_handle_springs(const Handle& handle, const Eigen::VectorXd& x, LinearizedObject& o) {
+  for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
+    const int vtx = handle.vertices[i];
+    o.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (x.segment<3>(3 * vtx) - handle.targets[i]);
+    for (int c = 0; c < 3; ++c) o.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
+  }
+}
+
 }  // namespace
 
 struct CoupledSystem::Impl {
@@ -136,8 +146,7 @@ void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
   rest.drag = body_drag;
   const Eigen::VectorXd X = body.rest_positions();
   body.internal_forces_and_stiffness(X, rest.g, rest.K);
-  for (const std::int32_t vtx : handle.vertices)
-    for (int c = 0; c < 3; ++c) rest.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
+  add_handle_springs(handle, X, rest);
   rest.f = Eigen::VectorXd::Zero(X.size());
   Eigen::SparseMatrix<double> A;
   Eigen::VectorXd b;
@@ -248,12 +257,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   };
   body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
   lo.f = body_force;
-  for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
-    const int vtx = handle.vertices[i];
-    // A spring to the target at the end of the step: g = k (x − T), K = k I.
-    lo.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (s.x.segment<3>(3 * vtx) - handle.targets[i]);
-    for (int c = 0; c < 3; ++c) lo.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
-  }
+  add_handle_springs(handle, s.x, lo);
   Eigen::VectorXd b;
   // A factor made for another step h_f serves h as A(h) ≈ c A(h_f), c = (h r_K + h²)/(h_f r_K + h_f²),
   // when the mass and drag terms of A are negligible against the stiffness terms (a cell in
