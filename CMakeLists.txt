@@ -22,7 +22,13 @@ option(FILOGEN_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CHOLMOD 3.0 REQUIRED)            # cmake/FindCHOLMOD.cmake (SuiteSparse 5.12)
 find_package(FFTW3F 3.3.8 REQUIRED)           # cmake/FindFFTW3F.cmake (float + threads)
+# HDF5 is linked statically: Debian's shared libhdf5 pulls in ~40 libraries (curl, krb5, ldap, gnutls)
+# for its remote-file drivers, and loading them cost each module process ~30 ms of its ~45 ms
+# start-up (perf, `filogen-microscope --version`). The static archive ships in libhdf5-dev and needs
+# none of them; --as-needed drops the ones FindHDF5 still lists.
+set(HDF5_USE_STATIC_LIBRARIES ON)
 find_package(HDF5 1.10 REQUIRED COMPONENTS C)
+add_link_options(LINKER:--as-needed)
 find_package(ZLIB REQUIRED)  # compresses the images' chunks in parallel (common/h5.cpp)
 find_package(CGAL 5.4 REQUIRED)
 find_package(TIFF 4.2 REQUIRED)
