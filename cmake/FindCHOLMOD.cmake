@@ -1,8 +1,24 @@
 # Finds SuiteSparse CHOLMOD (Debian 12 ships SuiteSparse 5.12 without a CMake config).
 # Defines the imported target CHOLMOD::CHOLMOD and CHOLMOD_VERSION.
+#
+# CHOLMOD, its orderings and OpenBLAS are linked from their static archives when the Debian
+# packages ship them (libsuitesparse-dev, libopenblas-dev): the shared libraries' symbol
+# relocations cost filogen-deformation ~16 ms of start-up per process (37 -> 21 ms for
+# `--version`, perf stat), once per frame. METIS has only a shared library in Debian.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
-find_library(CHOLMOD_LIBRARY cholmod)
-find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig)
+find_library(CHOLMOD_LIBRARY NAMES libcholmod.a cholmod)
+find_library(SUITESPARSE_CONFIG_LIBRARY NAMES libsuitesparseconfig.a suitesparseconfig)
+set(_cholmod_deps)
+if(CHOLMOD_LIBRARY MATCHES "\\.a$")
+  foreach(_dep amd colamd camd ccolamd)
+    find_library(CHOLMOD_${_dep}_LIBRARY NAMES lib${_dep}.a ${_dep} REQUIRED)
+    list(APPEND _cholmod_deps "${CHOLMOD_${_dep}_LIBRARY}")
+  endforeach()
+  find_library(CHOLMOD_metis_LIBRARY NAMES metis libmetis.so.5 REQUIRED)
+  find_library(CHOLMOD_blas_LIBRARY NAMES libopenblas.a openblas PATH_SUFFIXES openblas-pthread REQUIRED)
+  find_package(Threads REQUIRED)
+  list(APPEND _cholmod_deps "${CHOLMOD_metis_LIBRARY}" "${CHOLMOD_blas_LIBRARY}" gomp gfortran Threads::Threads m)
+endif()
 if(CHOLMOD_INCLUDE_DIR AND EXISTS "${CHOLMOD_INCLUDE_DIR}/cholmod_core.h")
   file(STRINGS "${CHOLMOD_INCLUDE_DIR}/cholmod_core.h" _cm_ver REGEX "#define CHOLMOD_(MAIN|SUB)_VERSION")
   string(REGEX MATCH "MAIN_VERSION +([0-9]+)" _m "${_cm_ver}")
@@ -19,5 +35,5 @@ if(CHOLMOD_FOUND AND NOT TARGET CHOLMOD::CHOLMOD)
   set_target_properties(CHOLMOD::CHOLMOD PROPERTIES
     IMPORTED_LOCATION "${CHOLMOD_LIBRARY}"
     INTERFACE_INCLUDE_DIRECTORIES "${CHOLMOD_INCLUDE_DIR}"
-    INTERFACE_LINK_LIBRARIES "${SUITESPARSE_CONFIG_LIBRARY}")
+    INTERFACE_LINK_LIBRARIES "${_cholmod_deps};${SUITESPARSE_CONFIG_LIBRARY}")
 endif()
