@@ -11,7 +11,6 @@ std::uint64_t splitmix64(std::uint64_t& x) {
   z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
   return z ^ (z >> 31);
 }
-std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
 /// Mixes one more word into a key (SplitMix64 finaliser of key ^ word).
 std::uint64_t mix(std::uint64_t key, std::uint64_t word) {
   std::uint64_t x = key ^ (word + 0x632be59bd9b4e019ULL + (key << 6) + (key >> 2));
@@ -36,20 +35,6 @@ Rng::Rng(std::uint64_t key) {
   for (auto& w : s_) w = splitmix64(x);
 }
 
-std::uint64_t Rng::next_u64() {
-  const std::uint64_t result = rotl(s_[1] * 5, 7) * 9;
-  const std::uint64_t t = s_[1] << 17;
-  s_[2] ^= s_[0];
-  s_[3] ^= s_[1];
-  s_[1] ^= s_[2];
-  s_[0] ^= s_[3];
-  s_[2] ^= t;
-  s_[3] = rotl(s_[3], 45);
-  return result;
-}
-
-double Rng::uniform() { return static_cast<double>(next_u64() >> 11) * 0x1.0p-53; }
-
 std::uint64_t Rng::below(std::uint64_t n) {
   // Lemire's nearly-divisionless method with rejection.
   __uint128_t m = static_cast<__uint128_t>(next_u64()) * n;
@@ -64,21 +49,55 @@ std::uint64_t Rng::below(std::uint64_t n) {
   return static_cast<std::uint64_t>(m >> 64);
 }
 
-double Rng::normal() {
-  if (has_spare_) {
-    has_spare_ = false;
-    return spare_;
+namespace {
+/// The ziggurat of N(0, 1) with 256 layers of equal area v (Marsaglia & Tsang 2000, §2, with
+/// r and v for 256 layers of f(x) = exp(−x²/2)): x[0] = v / f(r) is the width of the base
+/// layer (rectangle plus tail), x[1] = r, x[i+1] = f⁻¹(v / x[i] + f(x[i])), x[256] = 0;
+/// f_at[i] = f(x[i]).
+struct Ziggurat {
+  static constexpr double r = 3.6541528853610088;
+  static constexpr double v = 0.00492867323399;
+  std::array<double, 257> x{}, f_at{};
+  Ziggurat() {
+    const auto f = [](double t) { return std::exp(-0.5 * t * t); };
+    x[0] = v / f(r);
+    x[1] = r;
+    for (std::size_t i = 1; i < 255; ++i) x[i + 1] = std::sqrt(-2.0 * std::log(v / x[i] + f(x[i])));
+    x[256] = 0.0;
+    for (std::size_t i = 0; i < 257; ++i) f_at[i] = f(x[i]);
   }
-  double u, v, s;
-  do {
-    u = 2.0 * uniform() - 1.0;
-    v = 2.0 * uniform() - 1.0;
-    s = u * u + v * v;
-  } while (s >= 1.0 || s == 0.0);
-  const double f = std::sqrt(-2.0 * std::log(s) / s);
-  spare_ = v * f;
-  has_spare_ = true;
-  return u * f;
+};
+const Ziggurat kZiggurat;
+}  // namespace
+
+double Rng::normal() {
+  const std::uint64_t bits = next_u64();
+  const std::size_t layer = bits & 0xff;
+  const bool negative = (bits >> 8) & 1;
+  const double x = static_cast<double>(bits >> 11) * 0x1.0p-53 * kZiggurat.x[layer];
+  if (x < kZiggurat.x[layer + 1]) return negative ? -x : x;  // inside the layer's core rectangle
+  return normal_slow(layer, x, negative);
+}
+
+double Rng::normal_slow(std::size_t layer, double x, bool negative) {
+  for (;;) {
+    if (layer == 0) {  // the tail beyond r (Marsaglia 1964)
+      double a, b;
+      do {
+        a = -std::log(1.0 - uniform()) / Ziggurat::r;
+        b = -std::log(1.0 - uniform());
+      } while (2.0 * b < a * a);
+      return negative ? -(Ziggurat::r + a) : Ziggurat::r + a;
+    }
+    // The wedge between the core rectangle and the curve.
+    const double y = kZiggurat.f_at[layer] + uniform() * (kZiggurat.f_at[layer + 1] - kZiggurat.f_at[layer]);
+    if (y < std::exp(-0.5 * x * x)) return negative ? -x : x;
+    const std::uint64_t bits = next_u64();
+    layer = bits & 0xff;
+    negative = (bits >> 8) & 1;
+    x = static_cast<double>(bits >> 11) * 0x1.0p-53 * kZiggurat.x[layer];
+    if (x < kZiggurat.x[layer + 1]) return negative ? -x : x;
+  }
 }
 
 double Rng::exponential() { return -std::log(1.0 - uniform()); }

@@ -27,14 +27,28 @@ class Rng {
   /// A stream from a raw 64-bit key (for derived sub-streams).
   explicit Rng(std::uint64_t key);
 
-  std::uint64_t next_u64();
+  std::uint64_t next_u64() {  // xoshiro256**
+    const std::uint64_t result = rotl(s_[1] * 5, 7) * 9;
+    const std::uint64_t t = s_[1] << 17;
+    s_[2] ^= s_[0];
+    s_[3] ^= s_[1];
+    s_[1] ^= s_[2];
+    s_[0] ^= s_[3];
+    s_[2] ^= t;
+    s_[3] = rotl(s_[3], 45);
+    return result;
+  }
   /// Uniform on [0, 1) with 53 random bits.
-  double uniform();
+  double uniform() { return static_cast<double>(next_u64() >> 11) * 0x1.0p-53; }
   /// Uniform on [a, b).
   double uniform(double a, double b) { return a + (b - a) * uniform(); }
   /// Uniform integer on [0, n), without modulo bias. Requires n > 0.
   std::uint64_t below(std::uint64_t n);
-  /// Standard normal N(0, 1) (Marsaglia polar method; the spare value is cached).
+  /// Standard normal N(0, 1): Marsaglia & Tsang's ziggurat ("The ziggurat method for generating
+  /// random variables", J. Stat. Softw. 5(8), 2000) with 256 layers and Marsaglia's exact tail;
+  /// exact in distribution, one 64-bit draw for ~99 % of the values. It replaced the polar
+  /// method (two uniforms, a log and a square root per pair), which was a fifth of the camera's
+  /// time (microscope/imaging.cpp, expose).
   double normal();
   double normal(double mean, double sd) { return mean + sd * normal(); }
   /// Exponential with rate 1 (inverse transform on (0, 1]).
@@ -44,9 +58,9 @@ class Rng {
   std::int64_t poisson(double mean);
 
  private:
+  static std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+  double normal_slow(std::size_t layer, double x, bool negative);
   std::array<std::uint64_t, 4> s_{};
-  double spare_ = 0.0;
-  bool has_spare_ = false;
   double small_mean_ = -1.0, small_limit_ = 0.0;  ///< poisson(): the last mean below 10 and e^−mean
 };
 

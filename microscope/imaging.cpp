@@ -5,6 +5,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
 #include <cmath>
 #include <complex>
 #include <mutex>
@@ -64,8 +66,11 @@ double Volume::sum() const {
 // ---------------------------------------------------------------------------------------------
 struct FftConvolver::Plans {
   fftwf_plan forward = nullptr, inverse = nullptr;
-  float* real = nullptr;
+  /// One buffer for both sides of the in-place transforms: the real grid is stored with rows of
+  /// 2·(px/2 + 1) floats (FFTW's in-place r2c layout), so it needs no memory of its own; a fresh
+  /// process pays ~4 GB/s to fault in new memory, and a second 26 MB grid cost ~7 ms.
   fftwf_complex* spectrum = nullptr;
+  float* real = nullptr;  ///< = spectrum, addressed with real_layout
   fftwf_complex* kernel = nullptr;            // computed here, or
   std::unique_ptr<MappedKernel> cached_kernel;  // mapped from the cache folder
   std::size_t real_size = 0, complex_size = 0;
@@ -93,9 +98,10 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   const std::int64_t pxc = px / 2 + 1;
   plans_->real_size = static_cast<std::size_t>(pz * py * px);
   plans_->complex_size = static_cast<std::size_t>(pz * py * pxc);
-  plans_->real = fftwf_alloc_real(plans_->real_size);
+  real_layout_ = {pz, py, 2 * pxc};
   plans_->spectrum = fftwf_alloc_complex(plans_->complex_size);
-  if (!plans_->real || !plans_->spectrum)
+  plans_->real = reinterpret_cast<float*>(plans_->spectrum);
+  if (!plans_->spectrum)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
   {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
@@ -142,15 +148,16 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   if (!plans_->kernel)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
   auto* kernel = reinterpret_cast<float*>(plans_->kernel);
-  std::fill(plans_->real, plans_->real + plans_->real_size, 0.0f);
+  std::fill(plans_->real, plans_->real + 2 * plans_->complex_size, 0.0f);
   const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
   for (std::int64_t z = 0; z < psf.shape[0]; ++z)
     for (std::int64_t y = 0; y < psf.shape[1]; ++y)
       for (std::int64_t x = 0; x < psf.shape[2]; ++x) {
         const std::int64_t wz = (z - cz + pz) % pz, wy = (y - cy + py) % py, wx = (x - cx + px) % px;
-        plans_->real[idx(padded_, wz, wy, wx)] = psf.at(z, y, x);
+        plans_->real[idx(real_layout_, wz, wy, wx)] = psf.at(z, y, x);
       }
-  fftwf_execute_dft_r2c(plans_->forward, plans_->real, plans_->kernel);
+  fftwf_execute(plans_->forward);
+  std::memcpy(plans_->kernel, plans_->spectrum, plans_->complex_size * sizeof(fftwf_complex));
   // Fold the 1/N of the unnormalised inverse into the kernel.
   const float scale = 1.0f / static_cast<float>(plans_->real_size);
   for (std::size_t i = 0; i < plans_->complex_size; ++i) {
@@ -164,33 +171,31 @@ FftConvolver::~FftConvolver() {
   std::lock_guard<std::mutex> lock(fftw_planner_mutex());
   if (plans_->forward) fftwf_destroy_plan(plans_->forward);
   if (plans_->inverse) fftwf_destroy_plan(plans_->inverse);
-  fftwf_free(plans_->real);
   fftwf_free(plans_->spectrum);
   fftwf_free(plans_->kernel);
 }
 
-void FftConvolver::convolve(const float* in, float* out) { convolve_sub_box(in, shape_, {0, 0, 0}, out); }
+void FftConvolver::convolve(const float* in, float* out) { convolve_box(in, shape_, {0, 0, 0}, out); }
 
-void FftConvolver::convolve_box(const Volume& in, const std::array<std::int64_t, 3>& begin, Volume& out) {
-  if (out.shape != shape_) throw std::logic_error("convolve_box: the output is not of the convolver's shape");
-  convolve_sub_box(in.data.data(), in.shape, begin, out.data.data());
-}
-
-void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                                    const std::array<std::int64_t, 3>& begin, float* out) {
+void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                                const std::array<std::int64_t, 3>& begin, float* out) {
+  for (std::size_t a = 0; a < 3; ++a)
+    if (begin[a] < 0 || begin[a] + shape_[a] > in_shape[a])
+      throw std::logic_error("convolve_box: the box does not fit in the input");
   float* r = plans_->real;
   // The box, and zeros in the padding only: every float of the grid is written once.
-  const std::int64_t pz = padded_[0], px = padded_[2];
+  // (The two floats past px at the end of each row are FFTW's in-place padding.)
+  const std::int64_t pz = real_layout_[0], rx = real_layout_[2];
   for (std::int64_t z = 0; z < shape_[0]; ++z) {
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      float* to = r + idx(padded_, z, y, 0);
+      float* to = r + idx(real_layout_, z, y, 0);
       std::copy_n(in + idx(in_shape, z + begin[0], y + begin[1], begin[2]), shape_[2], to);
-      std::fill(to + shape_[2], to + px, 0.0f);
+      std::fill(to + shape_[2], to + rx, 0.0f);
     }
-    std::fill(r + idx(padded_, z, shape_[1], 0), r + idx(padded_, z + 1, 0, 0), 0.0f);
+    std::fill(r + idx(real_layout_, z, shape_[1], 0), r + idx(real_layout_, z + 1, 0, 0), 0.0f);
   }
-  std::fill(r + idx(padded_, shape_[0], 0, 0), r + idx(padded_, pz, 0, 0), 0.0f);
-  fftwf_execute_dft_r2c(plans_->forward, r, plans_->spectrum);
+  std::fill(r + idx(real_layout_, shape_[0], 0, 0), r + idx(real_layout_, pz, 0, 0), 0.0f);
+  fftwf_execute(plans_->forward);
   const float* kernel = plans_->cached_kernel ? plans_->cached_kernel->spectrum()
                                              : reinterpret_cast<const float*>(plans_->kernel);
   for (std::size_t i = 0; i < plans_->complex_size; ++i) {
@@ -199,10 +204,10 @@ void FftConvolver::convolve_sub_box(const float* in, const std::array<std::int64
     plans_->spectrum[i][0] = a * c - b * d;
     plans_->spectrum[i][1] = a * d + b * c;
   }
-  fftwf_execute_dft_c2r(plans_->inverse, plans_->spectrum, r);
+  fftwf_execute(plans_->inverse);
   for (std::int64_t z = 0; z < shape_[0]; ++z)
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      const float* from = r + idx(padded_, z, y, 0);
+      const float* from = r + idx(real_layout_, z, y, 0);
       float* to = out + idx(shape_, z, y, 0);
       // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
       for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
@@ -214,16 +219,21 @@ Box signal_box(const Volume& v, const std::array<std::int64_t, 3>& margin) {
   Box b;
   b.begin = {v.shape[0], v.shape[1], v.shape[2]};
   b.end = {0, 0, 0};
+  const std::int64_t nx = v.shape[2];
   for (std::int64_t z = 0; z < v.shape[0]; ++z)
-    for (std::int64_t y = 0; y < v.shape[1]; ++y)
-      for (std::int64_t x = 0; x < v.shape[2]; ++x)
-        if (v.data[idx(v.shape, z, y, x)] != 0.0f) {
-          const std::int64_t at[3] = {z, y, x};
-          for (std::size_t a = 0; a < 3; ++a) {
-            b.begin[a] = std::min(b.begin[a], at[a]);
-            b.end[a] = std::max(b.end[a], at[a] + 1);
-          }
-        }
+    for (std::int64_t y = 0; y < v.shape[1]; ++y) {
+      const float* row = &v.data[idx(v.shape, z, y, 0)];
+      // Most rows are empty: a vectorizable OR over the magnitude bits (±0 count as empty)
+      // tells them apart before any search.
+      std::uint32_t any = 0;
+      for (std::int64_t x = 0; x < nx; ++x) any |= std::bit_cast<std::uint32_t>(row[x]) & 0x7fffffffu;
+      if (any == 0) continue;
+      std::int64_t first = 0, last = nx - 1;
+      while (row[first] == 0.0f) ++first;
+      while (row[last] == 0.0f) --last;
+      b.begin = {std::min(b.begin[0], z), std::min(b.begin[1], y), std::min(b.begin[2], first)};
+      b.end = {std::max(b.end[0], z + 1), std::max(b.end[1], y + 1), std::max(b.end[2], last + 1)};
+    }
   if (b.empty()) return Box{};
   for (std::size_t a = 0; a < 3; ++a) {
     b.begin[a] = std::max<std::int64_t>(0, b.begin[a] - margin[a]);
@@ -340,7 +350,7 @@ BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>&
   return r;
 }
 
-Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
+Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
             bool measure) {
   for (std::size_t a = 0; a < 3; ++a)
     if (std::abs(psf.voxel_size_um[a] - phantom.voxel_size_um[a]) > 1e-6 * phantom.voxel_size_um[a])
@@ -356,14 +366,15 @@ Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optio
     convolve_separable(phantom, region.box, *separable, threads, out);
     return out;
   }
-  out.data.resize(static_cast<std::size_t>(out.size()));  // every voxel is written below
   FftConvolver conv(psf, region.box.shape(), threads, cache_dir, measure, region.period);
   log::debug("blur: signal + PSF reach {} × {} × {} of the phantom's {} × {} × {}, FFT grid {} × {} × {}, kernel "
              "spectrum {}",
              region.box.shape()[0], region.box.shape()[1], region.box.shape()[2], phantom.shape[0], phantom.shape[1],
              phantom.shape[2], conv.padded_shape()[0], conv.padded_shape()[1], conv.padded_shape()[2],
              conv.kernel_from_cache() ? "from the cache" : "computed");
-  conv.convolve_box(phantom, region.box.begin, out);
+  out.data = std::move(phantom.data);  // read whole before the result is written over it
+  conv.convolve_box(out.data.data(), phantom.shape, region.box.begin, out.data.data());
+  out.data.resize(static_cast<std::size_t>(out.size()));
   return out;
 }
 
@@ -476,7 +487,8 @@ std::vector<std::uint16_t> expose(const Volume& signal, const CameraParams& c, s
       const double mean = per_unit * std::max(0.0f, signal.data[static_cast<std::size_t>(i)]) + dark;
       const double electrons = std::min(static_cast<double>(rng.poisson(mean)), c.full_well_e);
       const double counts = c.gain_adu_per_e * (electrons + c.read_noise_e * rng.normal()) + c.offset_adu;
-      out[static_cast<std::size_t>(i)] = static_cast<std::uint16_t>(std::clamp(std::round(counts), 0.0, max_count));
+      // Rounded to the nearest count (+0.5 and truncation: the value is ≥ 0 after the clamp).
+      out[static_cast<std::size_t>(i)] = static_cast<std::uint16_t>(std::clamp(counts, 0.0, max_count) + 0.5);
     }
   });
   return out;

@@ -56,9 +56,11 @@ class FftConvolver {
 
   /// out = in ⊛ psf, both of the constructor's shape (negative round-off clipped to 0).
   void convolve(const float* in, float* out);
-  /// The same for the sub-box of `in` starting at `begin` (of the constructor's shape), written
-  /// into `out` of the constructor's shape (negative round-off clipped to 0).
-  void convolve_box(const Volume& in, const std::array<std::int64_t, 3>& begin, Volume& out);
+  /// The same for the sub-box of the constructor's shape at `begin` of `in` (row-major,
+  /// `in_shape`), written into `out` (row-major, the constructor's shape). `out` may be `in`:
+  /// the input is read whole into the FFT grid before anything is written.
+  void convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                    const std::array<std::int64_t, 3>& begin, float* out);
   /// The padded FFT grid: per axis the period asked for (default n + k − 1) raised to the next
   /// size of the form 2^a 3^b 5^c 7^d.
   const std::array<std::int64_t, 3>& padded_shape() const { return padded_; }
@@ -67,13 +69,10 @@ class FftConvolver {
   static std::int64_t fast_size(std::int64_t n);
 
  private:
-  /// The convolution of the constructor's shape read from `in` (row-major, `in_shape`) at
-  /// `in_begin` and written to `out` (row-major, the constructor's shape).
-  void convolve_sub_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                        const std::array<std::int64_t, 3>& in_begin, float* out);
   struct Plans;
   std::unique_ptr<Plans> plans_;
   std::array<std::int64_t, 3> shape_{}, padded_{};
+  std::array<std::int64_t, 3> real_layout_{};  ///< the real grid in the in-place buffer: (pz, py, 2·(px/2 + 1))
   bool kernel_from_cache_ = false;
 };
 
@@ -133,7 +132,9 @@ BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>&
 /// The smallest size ≥ n of the form {4, 5, 6, 7} · 2^a (steps of at most 25 %).
 std::int64_t fft_ladder_size(std::int64_t n);
 /// `cache_dir` (OUT/cache): FFTW wisdom and the kernel spectrum (microscope/cache.h), or none.
-Volume blur(const Volume& phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
+/// The phantom is taken by value: the FFT path writes its result into the phantom's memory
+/// (move it in when it is not needed afterwards; a fresh process pays for every new page).
+Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
             bool measure = false);
 
 /// The camera grid covering the same field as `v`: `voxel_size_um` (z, y, x), as many voxels as

@@ -37,8 +37,9 @@ Volume read_phantom(const h5::Reader& texture) {
   for (double d : v.voxel_size_um)
     if (!(d > 0.0)) throw InputError(fmt::format("texture.h5: /phantom voxel_size_um must be positive, got {}", d));
   const double q = texture.attribute("/phantom", "quantization").at(0);
-  v.data.resize(counts.size());
-  for (std::size_t i = 0; i < counts.size(); ++i) v.data[i] = static_cast<float>(q * counts.data[i]);
+  v.data.assign(counts.data.begin(), counts.data.end());  // converted as it is copied: no zero-fill first
+  if (q != 1.0)
+    for (float& x : v.data) x = static_cast<float>(q * x);  // counts below 2^24 convert exactly
   return v;
 }
 
@@ -49,7 +50,7 @@ void run(const ModuleInvocation& inv) {
   const int threads = default_threads();
   const auto t0 = std::chrono::steady_clock::now();
   const h5::Reader& texture = inv.open("texture");
-  const Volume phantom = read_phantom(texture);
+  Volume phantom = read_phantom(texture);
 
   const Optics optics = Optics::from(p.microscope);
   std::optional<std::filesystem::path> cache;
@@ -60,10 +61,10 @@ void run(const ModuleInvocation& inv) {
   const double t_read = seconds_since(t0);
   const Psf psf = cached_psf(optics, phantom.voxel_size_um, cache);
   const double t_psf = seconds_since(t0);
-  const Volume blurred = blur(phantom, psf, threads, cache, p.microscope.fft_planning == "measure");
+  Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
+  const Volume blurred = blur(std::move(phantom), psf, threads, cache, p.microscope.fft_planning == "measure");
   const double t_blur = seconds_since(t0);
 
-  Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
   integrate_onto(blurred, image);
   apply_illumination(image, p.microscope.illumination_falloff);
   const std::vector<std::uint16_t> counts =

@@ -175,6 +175,21 @@ TEST(Convolution, AliasingFreePeriod) {
   EXPECT_EQ(aliasing_free_period(1, 2, 0, 3, 15), 9);
 }
 
+TEST(Convolution, TheSignalBoxIsTheTightBoundsOfTheNonZeroVoxelsGrownByTheMarginAndClamped) {
+  Volume phantom = zero_volume({10, 12, 14}, 0.1);
+  EXPECT_TRUE(signal_box(phantom, {1, 1, 1}).empty());
+  at(phantom, 3, 7, 13) = -0.0f;  // a negative zero is no signal
+  EXPECT_TRUE(signal_box(phantom, {1, 1, 1}).empty());
+  at(phantom, 4, 5, 6) = 1.0f;
+  at(phantom, 6, 2, 9) = 0.5f;
+  at(phantom, 5, 8, 1) = 2.0f;
+  const Box box = signal_box(phantom, {1, 2, 3});
+  EXPECT_EQ(box.begin, (std::array<std::int64_t, 3>{3, 0, 0}));
+  EXPECT_EQ(box.end, (std::array<std::int64_t, 3>{8, 11, 13}));
+  at(phantom, 9, 11, 13) = 1.0f;  // the last voxel: the box reaches the volume's end
+  EXPECT_EQ(signal_box(phantom, {0, 0, 0}).end, (std::array<std::int64_t, 3>{10, 12, 14}));
+}
+
 TEST(Convolution, ConservesTotalIntensityAndCropsToTheSignal) {
   const Psf psf = test_psf({9, 9, 9}, 0.1);
   Volume phantom = zero_volume({40, 40, 40}, 0.1);

@@ -155,6 +155,28 @@ TEST(Rng, NormalTailFractionMatchesGaussian) {
   EXPECT_NEAR(frac, p, kSigmas * std::sqrt(p * (1 - p) / static_cast<double>(kDraws)));
 }
 
+TEST(Rng, NormalFollowsTheGaussianCdfInTheCoreTheWedgesAndTheTail) {
+  // The ziggurat's three paths: its core rectangles (|z| < x[i+1]), its wedges, and the tail
+  // beyond r = 3.654. Binned counts against Φ, each within five binomial standard errors, over
+  // bins that cut through many layers, plus the tail mass itself (P(|Z| > r) ≈ 2.6e-4) and the
+  // far tail (P(|Z| > 4.5) ≈ 6.8e-6) that only the tail algorithm reaches.
+  constexpr std::size_t kMany = 4000000;
+  Rng rng(16, "test", 0, 0);
+  const std::vector<double> edges = {-4.5, -3.6541528853610088, -3, -2.2, -1.5, -1, -0.6, -0.3, -0.1, 0,
+                                     0.05, 0.2, 0.45, 0.8, 1.3, 2, 2.7, 3.6541528853610088, 4.5};
+  std::vector<std::size_t> counts(edges.size() + 1, 0);
+  for (std::size_t i = 0; i < kMany; ++i) {
+    const double z = rng.normal();
+    counts[static_cast<std::size_t>(std::upper_bound(edges.begin(), edges.end(), z) - edges.begin())]++;
+  }
+  const auto cdf = [](double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); };
+  for (std::size_t b = 0; b <= edges.size(); ++b) {
+    const double lo = b == 0 ? 0.0 : cdf(edges[b - 1]), hi = b == edges.size() ? 1.0 : cdf(edges[b]);
+    const double p = hi - lo, n = static_cast<double>(kMany);
+    EXPECT_NEAR(static_cast<double>(counts[b]) / n, p, kSigmas * std::sqrt(p * (1 - p) / n)) << "bin " << b;
+  }
+}
+
 TEST(Rng, ExponentialMeanOneAndPositive) {
   Rng rng(15, "test", 0, 0);
   double min = std::numeric_limits<double>::infinity();
