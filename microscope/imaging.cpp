@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <bit>
-#include <cstring>
 #include <cmath>
 #include <complex>
 #include <mutex>
@@ -66,11 +65,11 @@ double Volume::sum() const {
 // ---------------------------------------------------------------------------------------------
 struct FftConvolver::Plans {
   fftwf_plan forward = nullptr, inverse = nullptr;
-  /// One buffer for both sides of the in-place transforms: the real grid is stored with rows of
-  /// 2·(px/2 + 1) floats (FFTW's in-place r2c layout), so it needs no memory of its own; a fresh
-  /// process pays ~4 GB/s to fault in new memory, and a second 26 MB grid cost ~7 ms.
+  /// Out-of-place transforms: in place (one buffer, rows of 2·(px/2 + 1) floats) saves a 26 MB
+  /// grid but made FFTW's transforms 8–10 % slower on the overexpressing grid (96 × 224 × 320,
+  /// 2 threads, estimated plans), more than the fresh memory costs.
+  float* real = nullptr;
   fftwf_complex* spectrum = nullptr;
-  float* real = nullptr;  ///< = spectrum, addressed with real_layout
   fftwf_complex* kernel = nullptr;            // computed here, or
   std::unique_ptr<MappedKernel> cached_kernel;  // mapped from the cache folder
   std::size_t real_size = 0, complex_size = 0;
@@ -98,10 +97,9 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   const std::int64_t pxc = px / 2 + 1;
   plans_->real_size = static_cast<std::size_t>(pz * py * px);
   plans_->complex_size = static_cast<std::size_t>(pz * py * pxc);
-  real_layout_ = {pz, py, 2 * pxc};
+  plans_->real = fftwf_alloc_real(plans_->real_size);
   plans_->spectrum = fftwf_alloc_complex(plans_->complex_size);
-  plans_->real = reinterpret_cast<float*>(plans_->spectrum);
-  if (!plans_->spectrum)
+  if (!plans_->real || !plans_->spectrum)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
   {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
@@ -148,16 +146,15 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   if (!plans_->kernel)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
   auto* kernel = reinterpret_cast<float*>(plans_->kernel);
-  std::fill(plans_->real, plans_->real + 2 * plans_->complex_size, 0.0f);
+  std::fill(plans_->real, plans_->real + plans_->real_size, 0.0f);
   const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
   for (std::int64_t z = 0; z < psf.shape[0]; ++z)
     for (std::int64_t y = 0; y < psf.shape[1]; ++y)
       for (std::int64_t x = 0; x < psf.shape[2]; ++x) {
         const std::int64_t wz = (z - cz + pz) % pz, wy = (y - cy + py) % py, wx = (x - cx + px) % px;
-        plans_->real[idx(real_layout_, wz, wy, wx)] = psf.at(z, y, x);
+        plans_->real[idx(padded_, wz, wy, wx)] = psf.at(z, y, x);
       }
-  fftwf_execute(plans_->forward);
-  std::memcpy(plans_->kernel, plans_->spectrum, plans_->complex_size * sizeof(fftwf_complex));
+  fftwf_execute_dft_r2c(plans_->forward, plans_->real, plans_->kernel);
   // Fold the 1/N of the unnormalised inverse into the kernel.
   const float scale = 1.0f / static_cast<float>(plans_->real_size);
   for (std::size_t i = 0; i < plans_->complex_size; ++i) {
@@ -171,6 +168,7 @@ FftConvolver::~FftConvolver() {
   std::lock_guard<std::mutex> lock(fftw_planner_mutex());
   if (plans_->forward) fftwf_destroy_plan(plans_->forward);
   if (plans_->inverse) fftwf_destroy_plan(plans_->inverse);
+  fftwf_free(plans_->real);
   fftwf_free(plans_->spectrum);
   fftwf_free(plans_->kernel);
 }
@@ -184,17 +182,16 @@ void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 
       throw std::logic_error("convolve_box: the box does not fit in the input");
   float* r = plans_->real;
   // The box, and zeros in the padding only: every float of the grid is written once.
-  // (The two floats past px at the end of each row are FFTW's in-place padding.)
-  const std::int64_t pz = real_layout_[0], rx = real_layout_[2];
+  const std::int64_t pz = padded_[0], px = padded_[2];
   for (std::int64_t z = 0; z < shape_[0]; ++z) {
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      float* to = r + idx(real_layout_, z, y, 0);
+      float* to = r + idx(padded_, z, y, 0);
       std::copy_n(in + idx(in_shape, z + begin[0], y + begin[1], begin[2]), shape_[2], to);
-      std::fill(to + shape_[2], to + rx, 0.0f);
+      std::fill(to + shape_[2], to + px, 0.0f);
     }
-    std::fill(r + idx(real_layout_, z, shape_[1], 0), r + idx(real_layout_, z + 1, 0, 0), 0.0f);
+    std::fill(r + idx(padded_, z, shape_[1], 0), r + idx(padded_, z + 1, 0, 0), 0.0f);
   }
-  std::fill(r + idx(real_layout_, shape_[0], 0, 0), r + idx(real_layout_, pz, 0, 0), 0.0f);
+  std::fill(r + idx(padded_, shape_[0], 0, 0), r + idx(padded_, pz, 0, 0), 0.0f);
   fftwf_execute(plans_->forward);
   const float* kernel = plans_->cached_kernel ? plans_->cached_kernel->spectrum()
                                              : reinterpret_cast<const float*>(plans_->kernel);
@@ -207,7 +204,7 @@ void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 
   fftwf_execute(plans_->inverse);
   for (std::int64_t z = 0; z < shape_[0]; ++z)
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      const float* from = r + idx(real_layout_, z, y, 0);
+      const float* from = r + idx(padded_, z, y, 0);
       float* to = out + idx(shape_, z, y, 0);
       // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
       for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);

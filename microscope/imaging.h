@@ -72,7 +72,6 @@ class FftConvolver {
   struct Plans;
   std::unique_ptr<Plans> plans_;
   std::array<std::int64_t, 3> shape_{}, padded_{};
-  std::array<std::int64_t, 3> real_layout_{};  ///< the real grid in the in-place buffer: (pz, py, 2·(px/2 + 1))
   bool kernel_from_cache_ = false;
 };
 
