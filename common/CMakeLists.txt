@@ -8,4 +8,5 @@ target_include_directories(filogen_common PUBLIC
 target_include_directories(filogen_common SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(filogen_common
   PUBLIC fmt::fmt ${HDF5_C_LIBRARIES}
-  PRIVATE filogen_schemas ZLIB::ZLIB tomlplusplus::tomlplusplus CLI11::CLI11 TIFF::TIFF)
+  PRIVATE filogen_schemas ZLIB::ZLIB ${LIBDEFLATE_LIBRARY} tomlplusplus::tomlplusplus CLI11::CLI11 TIFF::TIFF)
+target_include_directories(filogen_common SYSTEM PRIVATE ${LIBDEFLATE_INCLUDE_DIR})

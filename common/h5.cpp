@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <libdeflate.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -293,6 +294,102 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
   return true;
 }
 
+}  // namespace
+
+namespace detail {
+template <class T>
+std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
+  Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
+  Handle type(H5Dget_type(ds), H5Tclose);
+  if (!dcpl.valid() || !type.valid() || H5Pget_layout(dcpl.get()) != H5D_CHUNKED ||
+      H5Tequal(type.get(), native_type(dtype_for<T>())) <= 0)
+    return std::nullopt;
+  const std::vector<hsize_t> dims = dims_of(ds);
+  std::array<hsize_t, 3> chunk{};
+  if (dims.size() != 3 || H5Pget_chunk(dcpl.get(), 3, chunk.data()) != 3 || H5Pget_nfilters(dcpl.get()) != 2)
+    return std::nullopt;
+  const H5Z_filter_t pipeline[2] = {H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE};
+  for (unsigned f = 0; f < 2; ++f) {
+    unsigned flags = 0, config = 0;
+    std::size_t n_values = 8;
+    unsigned values[8];
+    if (H5Pget_filter2(dcpl.get(), f, &flags, &n_values, values, 0, nullptr, &config) != pipeline[f])
+      return std::nullopt;
+  }
+  H5D_fill_value_t fill_status;
+  if (H5Pfill_value_defined(dcpl.get(), &fill_status) < 0) return std::nullopt;
+  if (fill_status == H5D_FILL_VALUE_USER_DEFINED) {
+    T fill{};
+    if (H5Pget_fill_value(dcpl.get(), native_type(dtype_for<T>()), &fill) < 0 || fill != T{}) return std::nullopt;
+  }
+  std::array<hsize_t, 3> n_chunks{};
+  for (std::size_t a = 0; a < 3; ++a) n_chunks[a] = chunk[a] == 0 ? 0 : (dims[a] + chunk[a] - 1) / chunk[a];
+  const std::size_t elements = chunk[0] * chunk[1] * chunk[2], bytes = elements * sizeof(T);
+  // The raw (compressed) chunks, read in file order on this thread: the HDF5 library is serial.
+  struct Raw {
+    std::array<hsize_t, 3> origin;
+    unsigned mask = 0;  // filters HDF5 skipped for this chunk (bit f: filter f)
+    std::vector<unsigned char> data;
+  };
+  std::vector<Raw> raw;
+  for (hsize_t cz = 0; cz < n_chunks[0]; ++cz)
+    for (hsize_t cy = 0; cy < n_chunks[1]; ++cy)
+      for (hsize_t cx = 0; cx < n_chunks[2]; ++cx) {
+        Raw r;
+        r.origin = {cz * chunk[0], cy * chunk[1], cx * chunk[2]};
+        unsigned mask = 0;
+        haddr_t address = HADDR_UNDEF;
+        hsize_t size = 0;
+        if (H5Dget_chunk_info_by_coord(ds, r.origin.data(), &mask, &address, &size) < 0) return false;
+        if (address == HADDR_UNDEF || size == 0) continue;  // unallocated: the fill value 0
+        r.data.resize(size);
+        std::uint32_t read_mask = 0;
+        if (H5Dread_chunk(ds, H5P_DEFAULT, r.origin.data(), &read_mask, r.data.data()) < 0) return false;
+        r.mask = read_mask;
+        raw.push_back(std::move(r));
+      }
+  std::fill(out, out + dims[0] * dims[1] * dims[2], T{});
+  std::atomic<bool> corrupt{false};
+  parallel_for(static_cast<std::int64_t>(raw.size()), default_threads(), [&](std::int64_t k) {
+    const Raw& r = raw[static_cast<std::size_t>(k)];
+    std::vector<unsigned char> shuffled(bytes), values(bytes);
+    if (r.mask & 2u) {  // deflate skipped
+      if (r.data.size() != bytes) return void(corrupt = true);
+      std::memcpy(shuffled.data(), r.data.data(), bytes);
+    } else {
+      libdeflate_decompressor* d = libdeflate_alloc_decompressor();
+      std::size_t got = 0;
+      const auto status = d ? libdeflate_zlib_decompress(d, r.data.data(), r.data.size(), shuffled.data(), bytes, &got)
+                            : LIBDEFLATE_BAD_DATA;
+      libdeflate_free_decompressor(d);
+      if (status != LIBDEFLATE_SUCCESS || got != bytes) return void(corrupt = true);
+    }
+    if (r.mask & 1u) {  // shuffle skipped
+      values.swap(shuffled);
+    } else {  // HDF5's shuffle: byte b of element i is at b · elements + i
+      for (std::size_t b = 0; b < sizeof(T); ++b)
+        for (std::size_t i = 0; i < elements; ++i) values[i * sizeof(T) + b] = shuffled[b * elements + i];
+    }
+    const T* chunk_values = reinterpret_cast<const T*>(values.data());
+    const auto [z0, y0, x0] = r.origin;
+    const hsize_t width = std::min(chunk[2], dims[2] - x0);
+    for (hsize_t z = 0; z < chunk[0] && z0 + z < dims[0]; ++z)
+      for (hsize_t y = 0; y < chunk[1] && y0 + y < dims[1]; ++y)
+        std::memcpy(out + ((z0 + z) * dims[1] + y0 + y) * dims[2] + x0, chunk_values + (z * chunk[1] + y) * chunk[2],
+                    width * sizeof(T));
+  });
+  return !corrupt;
+}
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, double*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, float*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::int64_t*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::int32_t*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint32_t*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint16_t*);
+template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint8_t*);
+}  // namespace detail
+
+namespace {
 /// Creates the groups along `path` (all but its last component) that do not exist yet.
 bool create_parent_groups(hid_t file, const std::string& path) {
   std::size_t pos = path.find('/', 1);
@@ -552,8 +649,11 @@ Array<T> Reader::read(const std::string& path) const {
   std::size_t count = 1;
   for (std::size_t s : out.shape) count *= s;
   out.data.resize(count);
-  if (count > 0 &&
-      H5Dread(ds.get(), detail::native_type(spec->dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data.data()) < 0)
+  const std::optional<bool> decoded =
+      spec->compress && count > 0 ? detail::read_shuffled_deflate_chunks(ds.get(), out.data.data()) : std::nullopt;
+  if (count > 0 && (decoded ? !*decoded
+                            : H5Dread(ds.get(), detail::native_type(spec->dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT,
+                                      out.data.data()) < 0))
     throw InputError(fmt::format("{}: dataset {} cannot be read (corrupt file?)", impl_->path.string(), path));
   return out;
 }

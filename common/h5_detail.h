@@ -119,6 +119,17 @@ ValueRange value_range(const T* v, std::size_t n) {
 /// Merges the range of one block of values into the range of the whole dataset.
 void merge(ValueRange& into, const ValueRange& block);
 
+/// Reads the whole of a chunked 3-D dataset whose filters are exactly shuffle then deflate (the
+/// images Writer writes, and the same pipeline written by HDF5's own filters, h5py or a user's
+/// module) into `out` (row-major, the dataset's shape) by decoding its chunks itself: raw chunks
+/// are read in order with H5Dread_chunk, then inflated (libdeflate, 3-4x faster than zlib's
+/// inflate on our images) and unshuffled on default_threads() threads; unallocated chunks read
+/// as 0. Returns std::nullopt when the dataset is of another form (layout, rank, filters, a
+/// non-zero fill value, a non-native element type): the caller then reads it with H5Dread.
+/// Returns false on a chunk that cannot be read or decoded (a corrupt file).
+template <class T>
+std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out);
+
 /// A whole numeric dataset in its native type.
 using Buffer = std::variant<std::vector<double>, std::vector<float>, std::vector<std::int64_t>,
                             std::vector<std::int32_t>, std::vector<std::uint32_t>, std::vector<std::uint16_t>,

@@ -272,7 +272,9 @@ class Validator {
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
       if (keep || dims.empty()) {
         std::vector<T> all(count);
-        if (H5Dread(ds, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, all.data()) < 0) return false;
+        const std::optional<bool> decoded =
+            spec.compress ? h5::detail::read_shuffled_deflate_chunks(ds, all.data()) : std::nullopt;
+        if (decoded ? !*decoded : H5Dread(ds, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, all.data()) < 0) return false;
         r = h5::detail::value_range(all.data(), all.size());
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
         return true;

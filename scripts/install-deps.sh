@@ -15,6 +15,7 @@ packages=(
   libcgal-dev libgmp-dev libmpfr-dev libboost-dev   # CGAL Mesh_3, AABB trees
   libtiff-dev              # TIFF images (ImageJ hyperstacks)
   libpng-dev zlib1g-dev    # PNG previews; zlib also deflates the HDF5 images' chunks (common/h5.cpp)
+  libdeflate-dev           # inflates the HDF5 images' chunks when they are read (common/h5.cpp)
   # small header-only helpers
   libtomlplusplus-dev      # TOML parameter files
   libcli11-dev             # command-line parsing

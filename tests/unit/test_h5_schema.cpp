@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <optional>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -20,6 +22,7 @@
 
 #include "common/error.h"
 #include "common/h5.h"
+#include "common/h5_detail.h"
 #include "common/schema.h"
 #include "common/sha256.h"
 #include "tests/support/expect.h"
@@ -1164,4 +1167,83 @@ TEST(H5Writer, LinkedCarriersAreReadThroughTheLinkAndAMissingTargetIsNamed) {
   EXPECT_CONTAINS(input_error(dir.path() / "0001" / "texture.h5", FileKind::texture),
                   "dataset /particles/body/tetrahedron is a link to /particles/body/tetrahedron in ../0000/texture.h5 "
                   "(relative to this file's folder), which cannot be opened");
+}
+
+namespace {
+/// A 3-D uint16 dataset "/d" of `shape` in a new file, chunked `chunk`, written by HDF5's own
+/// filter pipeline (`shuffle` then deflate level 4) with H5Dwrite; `fill` a user fill value.
+void write_with_hdf5_filters(const fs::path& file, const std::vector<std::uint16_t>& values,
+                             const std::array<hsize_t, 3>& shape, const std::array<hsize_t, 3>& chunk, bool shuffle,
+                             std::optional<std::uint16_t> fill = std::nullopt) {
+  const hid_t f = H5Fcreate(file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t space = H5Screate_simple(3, shape.data(), nullptr);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_chunk(dcpl, 3, chunk.data());
+  if (shuffle) H5Pset_shuffle(dcpl);
+  H5Pset_deflate(dcpl, 4);
+  if (fill) H5Pset_fill_value(dcpl, H5T_NATIVE_UINT16, &*fill);
+  const hid_t ds = H5Dcreate2(f, "/d", H5T_NATIVE_UINT16, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  H5Dwrite(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
+  H5Dclose(ds);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  H5Fclose(f);
+}
+}  // namespace
+
+TEST(H5Reader, ChunksWrittenByHdf5sOwnShuffleAndDeflateDecodeToTheSameValuesAsH5Dread) {
+  TempDir dir;
+  const std::array<hsize_t, 3> shape = {9, 11, 13}, chunk = {4, 5, 6};  // edge chunks on every axis
+  std::vector<std::uint16_t> values(9 * 11 * 13, 0);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    if ((i / 13) % 3 != 0) values[i] = static_cast<std::uint16_t>((i * 2654435761u) >> 16);  // some zero rows
+  const fs::path file = dir.path() / "d.h5";
+  write_with_hdf5_filters(file, values, shape, chunk, true);
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, "/d", H5P_DEFAULT);
+  std::vector<std::uint16_t> decoded(values.size(), 7);
+  const std::optional<bool> ok = h5::detail::read_shuffled_deflate_chunks(ds, decoded.data());
+  ASSERT_TRUE(ok.has_value());
+  EXPECT_TRUE(*ok);
+  EXPECT_EQ(decoded, values);
+  // A wrong element type is not decoded here (H5Dread converts it).
+  std::vector<std::uint32_t> wide(values.size());
+  EXPECT_FALSE(h5::detail::read_shuffled_deflate_chunks(ds, wide.data()).has_value());
+  H5Dclose(ds);
+  H5Fclose(f);
+}
+
+TEST(H5Reader, OtherPipelinesAndNonZeroFillValuesAreLeftToH5DreadAndACorruptChunkIsReported) {
+  TempDir dir;
+  const std::array<hsize_t, 3> shape = {4, 6, 8}, chunk = {2, 3, 4};
+  std::vector<std::uint16_t> values(4 * 6 * 8);
+  for (std::size_t i = 0; i < values.size(); ++i) values[i] = static_cast<std::uint16_t>(i);
+  auto decode = [&](const fs::path& file) {
+    const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    const hid_t ds = H5Dopen2(f, "/d", H5P_DEFAULT);
+    std::vector<std::uint16_t> out(values.size());
+    const std::optional<bool> r = h5::detail::read_shuffled_deflate_chunks(ds, out.data());
+    H5Dclose(ds);
+    H5Fclose(f);
+    return r;
+  };
+  write_with_hdf5_filters(dir.path() / "deflate-only.h5", values, shape, chunk, false);
+  EXPECT_FALSE(decode(dir.path() / "deflate-only.h5").has_value());
+  write_with_hdf5_filters(dir.path() / "fill.h5", values, shape, chunk, true, std::uint16_t{5});
+  EXPECT_FALSE(decode(dir.path() / "fill.h5").has_value());
+  // One chunk replaced by bytes that are not a zlib stream.
+  const fs::path bad = dir.path() / "bad.h5";
+  write_with_hdf5_filters(bad, values, shape, chunk, true);
+  {
+    const hid_t f = H5Fopen(bad.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    const hid_t ds = H5Dopen2(f, "/d", H5P_DEFAULT);
+    const hsize_t origin[3] = {2, 3, 4};
+    const std::vector<unsigned char> garbage(40, 0xAB);
+    ASSERT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 0, origin, garbage.size(), garbage.data()), 0);
+    H5Dclose(ds);
+    H5Fclose(f);
+  }
+  const std::optional<bool> r = decode(bad);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_FALSE(*r);
 }
