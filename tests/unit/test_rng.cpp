@@ -233,8 +233,8 @@ TEST(Rng, BelowWithRejectionHeavyBoundIsUnbiased) {
 }
 
 TEST(Rng, NormalSequenceIsReproducible) {
-  // The cached spare of the polar method is part of the state: two streams with the same key
-  // give the same normals, including the odd (spare) ones.
+  // Two streams with the same key give the same normals, those from the ziggurat's wedges and
+  // tail (which draw extra uniforms) included.
   Rng a(19, "test", 0, 0), b(19, "test", 0, 0);
   for (int i = 0; i < 1001; ++i) ASSERT_EQ(a.normal(), b.normal());
 }
