@@ -3,8 +3,9 @@
 #
 # CHOLMOD, its orderings and OpenBLAS are linked from their static archives when the Debian
 # packages ship them (libsuitesparse-dev, libopenblas-dev): the shared libraries' symbol
-# relocations cost filogen-deformation ~16 ms of start-up per process (37 -> 21 ms for
-# `--version`, perf stat), once per frame. METIS has only a shared library in Debian.
+# relocations cost filogen-deformation ~20 ms of start-up per process (measured with
+# `--version`, perf stat: 37 -> 17 ms), once per frame. METIS has only a shared library in Debian; the
+# OpenBLAS objects CHOLMOD uses need OpenMP but not libgfortran.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
 find_library(CHOLMOD_LIBRARY NAMES libcholmod.a cholmod)
 find_library(SUITESPARSE_CONFIG_LIBRARY NAMES libsuitesparseconfig.a suitesparseconfig)
@@ -17,7 +18,7 @@ if(CHOLMOD_LIBRARY MATCHES "\\.a$")
   find_library(CHOLMOD_metis_LIBRARY NAMES metis libmetis.so.5 REQUIRED)
   find_library(CHOLMOD_blas_LIBRARY NAMES libopenblas.a openblas PATH_SUFFIXES openblas-pthread REQUIRED)
   find_package(Threads REQUIRED)
-  list(APPEND _cholmod_deps "${CHOLMOD_metis_LIBRARY}" "${CHOLMOD_blas_LIBRARY}" gomp gfortran Threads::Threads m)
+  list(APPEND _cholmod_deps "${CHOLMOD_metis_LIBRARY}" "${CHOLMOD_blas_LIBRARY}" gomp Threads::Threads m)
 endif()
 if(CHOLMOD_INCLUDE_DIR AND EXISTS "${CHOLMOD_INCLUDE_DIR}/cholmod_core.h")
   file(STRINGS "${CHOLMOD_INCLUDE_DIR}/cholmod_core.h" _cm_ver REGEX "#define CHOLMOD_(MAIN|SUB)_VERSION")
