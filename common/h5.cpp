@@ -225,34 +225,61 @@ Handle untimed(hid_t property_class) {
 }
 
 // Compressed images (the compress = true datasets of the schemas, all [z][y][x]): chunks of
-// kImageChunk voxels, shuffle + deflate level 1, compressed on all threads and written with
+// detail::kImageChunk voxels, shuffle + deflate level 1, compressed on all threads and written with
 // H5Dwrite_chunk; a chunk of zeros only is not written at all (HDF5 leaves it unallocated and any
 // reader gets the fill value 0 for it). The images are mostly background: a 9.4 M-voxel
 // phantom (uint32) and its labels (uint16) compress ~60-140:1. Measured on that texture.h5:
 // deflate level 6 took 2.5x longer than level 1 for a file 30% smaller, and without shuffle
 // the phantom was 50% larger. Readers (h5py, Fiji, napari) see an ordinary chunked dataset.
-constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
 constexpr int kDeflateLevel = 1;
+
+/// The chunks of a 3-D dataset of `dims` stored in chunks of `chunk`, numbered in row-major order.
+struct ChunkGrid {
+  std::array<hsize_t, 3> dims, chunk, n;
+  ChunkGrid(const std::array<hsize_t, 3>& dims_, const std::array<hsize_t, 3>& chunk_) : dims(dims_), chunk(chunk_) {
+    for (std::size_t a = 0; a < 3; ++a) n[a] = (dims[a] + chunk[a] - 1) / chunk[a];
+  }
+  std::int64_t count() const { return static_cast<std::int64_t>(n[0] * n[1] * n[2]); }
+  /// Values per chunk: HDF5 stores edge chunks whole.
+  std::size_t elements() const { return chunk[0] * chunk[1] * chunk[2]; }
+  /// The first voxel (z, y, x) of chunk number c.
+  std::array<hsize_t, 3> origin(std::int64_t c) const {
+    const auto u = static_cast<hsize_t>(c);
+    return {u / (n[1] * n[2]) * chunk[0], (u / n[2]) % n[1] * chunk[1], u % n[2] * chunk[2]};
+  }
+  /// Calls row(offset in the dataset, offset in the chunk, width) for each row of the chunk at
+  /// `origin` that lies inside the dataset.
+  template <class F>
+  void for_each_row(const std::array<hsize_t, 3>& origin, F&& row) const {
+    const auto [z0, y0, x0] = origin;
+    const hsize_t width = std::min(chunk[2], dims[2] - x0);
+    for (hsize_t z = 0; z < chunk[0] && z0 + z < dims[0]; ++z)
+      for (hsize_t y = 0; y < chunk[1] && y0 + y < dims[1]; ++y)
+        row(((z0 + z) * dims[1] + y0 + y) * dims[2] + x0, (z * chunk[1] + y) * chunk[2], width);
+  }
+};
+
+/// HDF5's shuffle filter on `elements` values of `size` bytes: byte b of value i goes to
+/// b · elements + i; unshuffle() undoes it.
+void shuffle(const unsigned char* values, std::size_t elements, std::size_t size, unsigned char* out) {
+  for (std::size_t i = 0; i < elements; ++i)
+    for (std::size_t b = 0; b < size; ++b) out[b * elements + i] = values[i * size + b];
+}
+void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t size, unsigned char* out) {
+  for (std::size_t b = 0; b < size; ++b)
+    for (std::size_t i = 0; i < elements; ++i) out[i * size + b] = shuffled[b * elements + i];
+}
 
 /// Writes `data` (row-major, `dims`) into the chunked shuffle + deflate dataset `ds` chunk by
 /// chunk: the chunks are shuffled and deflated on default_threads() threads, exactly as HDF5's own
 /// filters would (so readers decode them with the standard pipeline), and all-zero chunks are
 /// skipped. False on a write error.
 template <class T>
-bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 3>& dims,
-                             const std::array<hsize_t, 3>& chunk) {
-  std::array<hsize_t, 3> n_chunks{};
-  for (std::size_t a = 0; a < 3; ++a) n_chunks[a] = (dims[a] + chunk[a] - 1) / chunk[a];
-  const auto total = static_cast<std::int64_t>(n_chunks[0] * n_chunks[1] * n_chunks[2]);
-  const std::size_t elements = chunk[0] * chunk[1] * chunk[2];
+bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
+  const std::int64_t total = grid.count();
+  const std::size_t elements = grid.elements();
   // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
   constexpr std::int64_t kBatch = 256;
-  // The first voxel (z, y, x) of chunk number c, chunks numbered in row-major order.
-  auto chunk_origin = [&](std::int64_t c) {
-    const auto u = static_cast<hsize_t>(c);
-    return std::array<hsize_t, 3>{u / (n_chunks[1] * n_chunks[2]) * chunk[0], (u / n_chunks[2]) % n_chunks[1] * chunk[1],
-                                  u % n_chunks[2] * chunk[2]};
-  };
   std::vector<std::vector<Bytef>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
   std::atomic<bool> failed{false};
   for (std::int64_t first = 0; first < total; first += kBatch) {
@@ -260,23 +287,15 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
     parallel_for(count, default_threads(), [&](std::int64_t k) {
       std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
-      const auto [z0, y0, x0] = chunk_origin(first + k);
-      // The chunk at full size (HDF5 stores edge chunks whole), zero beyond the dataset's extent.
+      // The chunk at full size, zero beyond the dataset's extent.
       std::vector<T> values(elements, T{});
       bool any = false;
-      const hsize_t width = std::min(chunk[2], dims[2] - x0);
-      for (hsize_t z = 0; z < chunk[0] && z0 + z < dims[0]; ++z)
-        for (hsize_t y = 0; y < chunk[1] && y0 + y < dims[1]; ++y) {
-          const T* row = data + ((z0 + z) * dims[1] + y0 + y) * dims[2] + x0;
-          T* to = values.data() + (z * chunk[1] + y) * chunk[2];
-          for (hsize_t x = 0; x < width; ++x) any |= (to[x] = row[x]) != T{};
-        }
+      grid.for_each_row(grid.origin(first + k), [&](hsize_t from, hsize_t to, hsize_t width) {
+        for (hsize_t x = 0; x < width; ++x) any |= (values[to + x] = data[from + x]) != T{};
+      });
       if (!any) return;  // left unallocated: read back as the fill value 0
-      // HDF5's shuffle filter: byte b of element i goes to b · elements + i.
       std::vector<Bytef> shuffled(elements * sizeof(T));
-      const auto* bytes = reinterpret_cast<const Bytef*>(values.data());
-      for (std::size_t i = 0; i < elements; ++i)
-        for (std::size_t b = 0; b < sizeof(T); ++b) shuffled[b * elements + i] = bytes[i * sizeof(T) + b];
+      shuffle(reinterpret_cast<const Bytef*>(values.data()), elements, sizeof(T), shuffled.data());
       // zlib's run-length strategy (matches at distance 1 only): on the texture.h5 of an
       // overexpressing frame the phantom's chunks came out 30 % smaller (0.36 against 0.52 MB)
       // and 5-10 % faster than with the default strategy; the stream is ordinary deflate.
@@ -295,7 +314,7 @@ bool write_compressed_chunks(hid_t ds, const T* data, const std::array<hsize_t, 
     for (std::int64_t k = 0; k < count; ++k) {
       const std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       if (out.empty()) continue;
-      const std::array<hsize_t, 3> offset = chunk_origin(first + k);
+      const std::array<hsize_t, 3> offset = grid.origin(first + k);
       if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset.data(), out.size(), out.data()) < 0) return false;
     }
   }
@@ -330,36 +349,33 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
     T fill{};
     if (H5Pget_fill_value(dcpl.get(), native_type(dtype_for<T>()), &fill) < 0 || fill != T{}) return std::nullopt;
   }
-  std::array<hsize_t, 3> n_chunks{};
-  for (std::size_t a = 0; a < 3; ++a) n_chunks[a] = chunk[a] == 0 ? 0 : (dims[a] + chunk[a] - 1) / chunk[a];
-  const std::size_t elements = chunk[0] * chunk[1] * chunk[2], bytes = elements * sizeof(T);
-  // The raw (compressed) chunks, read in file order on this thread: the HDF5 library is serial.
+  const ChunkGrid grid({dims[0], dims[1], dims[2]}, chunk);
+  const std::size_t elements = grid.elements(), bytes = elements * sizeof(T);
+  // The raw (compressed) chunks, read in file order on this thread (the HDF5 library is serial);
+  // an unallocated chunk has no data and reads as the fill value 0.
   struct Raw {
-    std::array<hsize_t, 3> origin;
-    unsigned mask = 0;  // filters HDF5 skipped for this chunk (bit f: filter f)
+    unsigned mask = 0;  // the filters HDF5 skipped for this chunk (bit f: filter f)
     std::vector<unsigned char> data;
   };
-  std::vector<Raw> raw;
-  for (hsize_t cz = 0; cz < n_chunks[0]; ++cz)
-    for (hsize_t cy = 0; cy < n_chunks[1]; ++cy)
-      for (hsize_t cx = 0; cx < n_chunks[2]; ++cx) {
-        Raw r;
-        r.origin = {cz * chunk[0], cy * chunk[1], cx * chunk[2]};
-        unsigned mask = 0;
-        haddr_t address = HADDR_UNDEF;
-        hsize_t size = 0;
-        if (H5Dget_chunk_info_by_coord(ds, r.origin.data(), &mask, &address, &size) < 0) return false;
-        if (address == HADDR_UNDEF || size == 0) continue;  // unallocated: the fill value 0
-        r.data.resize(size);
-        std::uint32_t read_mask = 0;
-        if (H5Dread_chunk(ds, H5P_DEFAULT, r.origin.data(), &read_mask, r.data.data()) < 0) return false;
-        r.mask = read_mask;
-        raw.push_back(std::move(r));
-      }
-  std::fill(out, out + dims[0] * dims[1] * dims[2], T{});
+  std::vector<Raw> raw(static_cast<std::size_t>(grid.count()));
+  for (std::int64_t c = 0; c < grid.count(); ++c) {
+    Raw& r = raw[static_cast<std::size_t>(c)];
+    const std::array<hsize_t, 3> origin = grid.origin(c);
+    haddr_t address = HADDR_UNDEF;
+    hsize_t size = 0;
+    if (H5Dget_chunk_info_by_coord(ds, origin.data(), &r.mask, &address, &size) < 0) return false;
+    if (address == HADDR_UNDEF || size == 0) continue;
+    r.data.resize(size);
+    if (H5Dread_chunk(ds, H5P_DEFAULT, origin.data(), &r.mask, r.data.data()) < 0) return false;
+  }
+  // Every value of `out` is written once: decoded chunks and the zeros of unallocated ones.
   std::atomic<bool> corrupt{false};
-  parallel_for(static_cast<std::int64_t>(raw.size()), default_threads(), [&](std::int64_t k) {
-    const Raw& r = raw[static_cast<std::size_t>(k)];
+  parallel_for(grid.count(), default_threads(), [&](std::int64_t c) {
+    const Raw& r = raw[static_cast<std::size_t>(c)];
+    if (r.data.empty()) {
+      grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t, hsize_t width) { std::fill_n(out + to, width, T{}); });
+      return;
+    }
     std::vector<unsigned char> shuffled(bytes), values(bytes);
     if (r.mask & 2u) {  // deflate skipped
       if (r.data.size() != bytes) return void(corrupt = true);
@@ -372,29 +388,33 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
       libdeflate_free_decompressor(d);
       if (status != LIBDEFLATE_SUCCESS || got != bytes) return void(corrupt = true);
     }
-    if (r.mask & 1u) {  // shuffle skipped
-      values.swap(shuffled);
-    } else {  // HDF5's shuffle: byte b of element i is at b · elements + i
-      for (std::size_t b = 0; b < sizeof(T); ++b)
-        for (std::size_t i = 0; i < elements; ++i) values[i * sizeof(T) + b] = shuffled[b * elements + i];
-    }
+    if (r.mask & 1u) values.swap(shuffled);  // shuffle skipped
+    else unshuffle(shuffled.data(), elements, sizeof(T), values.data());
     const T* chunk_values = reinterpret_cast<const T*>(values.data());
-    const auto [z0, y0, x0] = r.origin;
-    const hsize_t width = std::min(chunk[2], dims[2] - x0);
-    for (hsize_t z = 0; z < chunk[0] && z0 + z < dims[0]; ++z)
-      for (hsize_t y = 0; y < chunk[1] && y0 + y < dims[1]; ++y)
-        std::memcpy(out + ((z0 + z) * dims[1] + y0 + y) * dims[2] + x0, chunk_values + (z * chunk[1] + y) * chunk[2],
-                    width * sizeof(T));
+    grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t from, hsize_t width) {
+      std::memcpy(out + to, chunk_values + from, width * sizeof(T));
+    });
   });
   return !corrupt;
 }
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, double*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, float*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::int64_t*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::int32_t*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint32_t*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint16_t*);
-template std::optional<bool> read_shuffled_deflate_chunks(hid_t, std::uint8_t*);
+
+template <class T>
+bool read_all(hid_t ds, T* out) {
+  if (const std::optional<bool> decoded = read_shuffled_deflate_chunks(ds, out)) return *decoded;
+  return H5Dread(ds, native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) >= 0;
+}
+
+#define FILOGEN_READ_ALL(T)                                                     \
+  template std::optional<bool> read_shuffled_deflate_chunks(hid_t, T*);        \
+  template bool read_all(hid_t, T*);
+FILOGEN_READ_ALL(double)
+FILOGEN_READ_ALL(float)
+FILOGEN_READ_ALL(std::int64_t)
+FILOGEN_READ_ALL(std::int32_t)
+FILOGEN_READ_ALL(std::uint32_t)
+FILOGEN_READ_ALL(std::uint16_t)
+FILOGEN_READ_ALL(std::uint8_t)
+#undef FILOGEN_READ_ALL
 }  // namespace detail
 
 namespace {
@@ -487,7 +507,7 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   const bool chunked = spec->compress && dims.size() == 3 && nonempty;
   std::array<hsize_t, 3> chunk{};
   if (chunked) {
-    for (std::size_t a = 0; a < 3; ++a) chunk[a] = std::min(dims[a], kImageChunk[a]);
+    for (std::size_t a = 0; a < 3; ++a) chunk[a] = std::min(dims[a], detail::kImageChunk[a]);
     H5Pset_chunk(dcpl.get(), 3, chunk.data());
     H5Pset_shuffle(dcpl.get());
     H5Pset_deflate(dcpl.get(), kDeflateLevel);
@@ -497,7 +517,7 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
             H5Dclose);
   if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
   if (chunked) {
-    if (!write_compressed_chunks(ds.get(), data.data(), {dims[0], dims[1], dims[2]}, chunk))
+    if (!write_compressed_chunks(ds.get(), data.data(), ChunkGrid({dims[0], dims[1], dims[2]}, chunk)))
       impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
   } else if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0) {
     impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
@@ -657,11 +677,7 @@ Array<T> Reader::read(const std::string& path) const {
   std::size_t count = 1;
   for (std::size_t s : out.shape) count *= s;
   out.data.resize(count);
-  const std::optional<bool> decoded =
-      spec->compress && count > 0 ? detail::read_shuffled_deflate_chunks(ds.get(), out.data.data()) : std::nullopt;
-  if (count > 0 && (decoded ? !*decoded
-                            : H5Dread(ds.get(), detail::native_type(spec->dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT,
-                                      out.data.data()) < 0))
+  if (count > 0 && !detail::read_all(ds.get(), out.data.data()))
     throw InputError(fmt::format("{}: dataset {} cannot be read (corrupt file?)", impl_->path.string(), path));
   return out;
 }

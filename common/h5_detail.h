@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <array>
 #include <functional>
 #include <limits>
 #include <map>
@@ -119,6 +120,10 @@ ValueRange value_range(const T* v, std::size_t n) {
 /// Merges the range of one block of values into the range of the whole dataset.
 void merge(ValueRange& into, const ValueRange& block);
 
+/// The chunk of the compressed images (the compress = true datasets, [z][y][x]) that Writer
+/// writes, clamped to the dataset's extent.
+constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
+
 /// Reads the whole of a chunked 3-D dataset whose filters are exactly shuffle then deflate (the
 /// images Writer writes, and the same pipeline written by HDF5's own filters, h5py or a user's
 /// module) into `out` (row-major, the dataset's shape) by decoding its chunks itself: raw chunks
@@ -129,6 +134,10 @@ void merge(ValueRange& into, const ValueRange& block);
 /// Returns false on a chunk that cannot be read or decoded (a corrupt file).
 template <class T>
 std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out);
+/// Reads the whole of dataset `ds` into `out` (its native type T, row-major): images by
+/// read_shuffled_deflate_chunks, any other dataset by H5Dread. False on a read error.
+template <class T>
+bool read_all(hid_t ds, T* out);
 
 /// A whole numeric dataset in its native type.
 using Buffer = std::variant<std::vector<double>, std::vector<float>, std::vector<std::int64_t>,

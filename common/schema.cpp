@@ -272,18 +272,17 @@ class Validator {
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
       if (keep || dims.empty()) {
         std::vector<T> all(count);
-        const std::optional<bool> decoded =
-            spec.compress ? h5::detail::read_shuffled_deflate_chunks(ds, all.data()) : std::nullopt;
-        if (decoded ? !*decoded : H5Dread(ds, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, all.data()) < 0) return false;
+        if (!h5::detail::read_all(ds, all.data())) return false;
         r = h5::detail::value_range(all.data(), all.size());
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
         return true;
       }
       const hsize_t row = count / dims[0];
-      // About 4 MiB per block, a whole number of the images' 8-slice chunks (common/h5.cpp) so that
-      // no chunk is decompressed twice.
+      // About 4 MiB per block, a whole number of the images' chunks along z so that no chunk is
+      // decompressed twice.
+      constexpr hsize_t slices = h5::detail::kImageChunk[0];
       hsize_t rows_per_block = std::max<hsize_t>(1, ((hsize_t(4) << 20) / sizeof(T)) / row);
-      if (rows_per_block > 8) rows_per_block -= rows_per_block % 8;
+      if (rows_per_block > slices) rows_per_block -= rows_per_block % slices;
       Handle file_space(H5Dget_space(ds), H5Sclose);
       std::vector<T> buffer;
       for (hsize_t start = 0; start < dims[0]; start += rows_per_block) {
