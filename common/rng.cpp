@@ -71,33 +71,29 @@ const Ziggurat kZiggurat;
 }  // namespace
 
 double Rng::normal() {
-  const std::uint64_t bits = next_u64();
-  const std::size_t layer = bits & 0xff;
-  const bool negative = (bits >> 8) & 1;
-  const double x = static_cast<double>(bits >> 11) * 0x1.0p-53 * kZiggurat.x[layer];
-  if (x < kZiggurat.x[layer + 1]) return negative ? -x : x;  // inside the layer's core rectangle
-  return normal_slow(layer, x, negative);
+  for (;;) {
+    const std::uint64_t bits = next_u64();
+    const std::size_t layer = bits & 0xff;
+    const bool negative = (bits >> 8) & 1;
+    const double x = static_cast<double>(bits >> 11) * 0x1.0p-53 * kZiggurat.x[layer];
+    if (x < kZiggurat.x[layer + 1]) return negative ? -x : x;  // inside the layer's core rectangle
+    if (const std::optional<double> z = outside_core(layer, x)) return negative ? -*z : *z;
+  }
 }
 
-double Rng::normal_slow(std::size_t layer, double x, bool negative) {
-  for (;;) {
-    if (layer == 0) {  // the tail beyond r (Marsaglia 1964)
-      double a, b;
-      do {
-        a = -std::log(1.0 - uniform()) / Ziggurat::r;
-        b = -std::log(1.0 - uniform());
-      } while (2.0 * b < a * a);
-      return negative ? -(Ziggurat::r + a) : Ziggurat::r + a;
-    }
-    // The wedge between the core rectangle and the curve.
-    const double y = kZiggurat.f_at[layer] + uniform() * (kZiggurat.f_at[layer + 1] - kZiggurat.f_at[layer]);
-    if (y < std::exp(-0.5 * x * x)) return negative ? -x : x;
-    const std::uint64_t bits = next_u64();
-    layer = bits & 0xff;
-    negative = (bits >> 8) & 1;
-    x = static_cast<double>(bits >> 11) * 0x1.0p-53 * kZiggurat.x[layer];
-    if (x < kZiggurat.x[layer + 1]) return negative ? -x : x;
+std::optional<double> Rng::outside_core(std::size_t layer, double x) {
+  if (layer == 0) {  // the tail beyond r (Marsaglia 1964)
+    double a, b;
+    do {
+      a = -std::log(1.0 - uniform()) / Ziggurat::r;
+      b = -std::log(1.0 - uniform());
+    } while (2.0 * b < a * a);
+    return Ziggurat::r + a;
   }
+  // The wedge between the core rectangle and the curve.
+  const double y = kZiggurat.f_at[layer] + uniform() * (kZiggurat.f_at[layer + 1] - kZiggurat.f_at[layer]);
+  if (y < std::exp(-0.5 * x * x)) return x;
+  return std::nullopt;
 }
 
 double Rng::exponential() { return -std::log(1.0 - uniform()); }

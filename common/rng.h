@@ -13,6 +13,7 @@
 #pragma once
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string_view>
 
 namespace filogen {
@@ -59,7 +60,9 @@ class Rng {
 
  private:
   static std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-  double normal_slow(std::size_t layer, double x, bool negative);
+  /// normal() for a draw outside its layer's core rectangle: the magnitude of a tail sample
+  /// (layer 0), `x` when it falls under the curve in the layer's wedge, else none (draw again).
+  std::optional<double> outside_core(std::size_t layer, double x);
   std::array<std::uint64_t, 4> s_{};
   double small_mean_ = -1.0, small_limit_ = 0.0;  ///< poisson(): the last mean below 10 and e^−mean
 };
