@@ -111,6 +111,16 @@ struct BlurRegion {
 /// phantom is zero.
 BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>& kernel_shape);
 
+/// The smallest size ≥ n of the form {4, 5, 6, 7} · 2^a (steps of at most 25 %): blur()'s FFT
+/// period per axis. Why a ladder: the signal box changes every frame as filopodia grow and
+/// vanish; with the shortest fast size per axis a 30-frame preset run used 16–19 different
+/// grids, and each new one costs a kernel spectrum (an FFT of the grid and a 30–40 MB cache file, ~50 ms). Measured
+/// per frame over the 29 later frames of 30-frame runs (microscope invocations, fresh cache):
+/// shortest fast size 0.35 / 0.44 s (overexpressing / phospho-defective; 16 and 19 grids),
+/// multiples of 16 0.32 / 0.40 s, of 32 0.28 / 0.36 s, of 64 0.27 / 0.33 s, this ladder
+/// 0.26 / 0.32 s (5 grids each, 24 of 29 kernels read from the cache).
+std::int64_t fft_ladder_size(std::int64_t n);
+
 /// Blurs `phantom` with `psf`, convolving only the box that holds signal plus the PSF support
 /// (outside it the result is exactly zero) and returning that box only: a Volume on the
 /// phantom's grid with its own shape and origin (0 × 0 × 0 for a phantom without signal).
@@ -120,16 +130,6 @@ BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>&
 /// A separable PSF (the Gaussian approximation) is applied as three direct 1D convolutions,
 /// O(N · (k_z + k_y + k_x)) instead of FFTs; any other PSF by FftConvolver.
 /// `psf` must be sampled on the phantom's voxel size. `measure`: see FftConvolver.
-///
-/// Why a ladder: the signal box changes every frame as filopodia grow and vanish; with the
-/// shortest fast size per axis a 30-frame preset run used 16–19 different grids, and each new
-/// one costs a kernel spectrum (an FFT of the grid and a 30–40 MB cache file, ~50 ms). Measured
-/// per frame over the 29 later frames of 30-frame runs (microscope invocations, fresh cache):
-/// shortest fast size 0.35 / 0.44 s (overexpressing / phospho-defective; 16 and 19 grids),
-/// multiples of 16 0.32 / 0.40 s, of 32 0.28 / 0.36 s, of 64 0.27 / 0.33 s, this ladder
-/// 0.26 / 0.32 s (5 grids each, 24 of 29 kernels read from the cache).
-/// The smallest size ≥ n of the form {4, 5, 6, 7} · 2^a (steps of at most 25 %).
-std::int64_t fft_ladder_size(std::int64_t n);
 /// `cache_dir` (OUT/cache): FFTW wisdom and the kernel spectrum (microscope/cache.h), or none.
 /// The phantom is taken by value: the FFT path writes its result into the phantom's memory
 /// (move it in when it is not needed afterwards; a fresh process pays for every new page).
