@@ -44,6 +44,7 @@
 #include "deformation_module/rotation.h"
 #include "geometry_module/body_mesh.h"
 #include "geometry_module/geometry.h"
+#include "benchmarks/timing.h"
 
 namespace fs = std::filesystem;
 using namespace filogen;
@@ -72,12 +73,10 @@ std::string load_average() {
 
 struct Pipeline {
   fs::path dir, params;
-  void call(Module m, void (*run)(const ModuleInvocation&), std::vector<std::string> args) {
-    args.insert(args.begin(), {"bench", "--params", params.string()});
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    auto inv = parse_module_command_line(m, "bench", static_cast<int>(argv.size()), argv.data());
-    run(*inv);
+  /// Module `m` run in process with `args` and this pipeline's parameters; its wall time [s].
+  double call(Module m, void (*run)(const ModuleInvocation&), std::vector<std::string> args) {
+    args.insert(args.begin(), {"--params", params.string()});
+    return bench::module_wall_s(m, run, std::move(args));
   }
   fs::path file(int step, const char* name) const { return dir / fmt::format("{:04d}", step) / name; }
   void init() {
@@ -92,12 +91,10 @@ struct Pipeline {
     call(Module::geometry, geometry::run,
          {"--step", std::to_string(n), "--geometry", file(n - 1, "geometry.h5").string(), "--deformation",
           file(n - 1, "deformation.h5").string(), "--out", file(n, "geometry.h5").string()});
-    const auto t0 = Clock::now();
-    call(Module::deformation, deformation::run,
-         {"--step", std::to_string(n), "--deformation", file(n - 1, "deformation.h5").string(), "--geometry",
-          file(n, "geometry.h5").string(), "--out", file(n, "deformation.h5").string(), "--cache-dir",
-          (dir / "cache").string()});
-    return seconds_since(t0);
+    return call(Module::deformation, deformation::run,
+                {"--step", std::to_string(n), "--deformation", file(n - 1, "deformation.h5").string(), "--geometry",
+                 file(n, "geometry.h5").string(), "--out", file(n, "deformation.h5").string(), "--cache-dir",
+                 (dir / "cache").string()});
   }
 };
 

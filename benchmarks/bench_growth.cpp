@@ -13,7 +13,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <mutex>
@@ -26,15 +25,14 @@
 #include "common/params.h"
 #include "common/rng.h"
 #include "geometry_module/filament_growth.h"
+#include "benchmarks/timing.h"
 
 using namespace filogen;
 using namespace filogen::geometry;
 
 namespace {
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+using bench::now_s;
 
 /// A straight filopodium as the geometry module starts it: n_f filaments at l_0, a_0 per compartment.
 GrowthState initial_filopodium(const Params& p, std::uint64_t entity, bool whole_counts) {

@@ -26,7 +26,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -43,13 +42,14 @@
 #include "microscope/imaging.h"
 #include "microscope/microscope.h"
 #include "microscope/psf.h"
+#include "benchmarks/timing.h"
 
 using namespace filogen;
 using namespace filogen::microscope;
 
 namespace {
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+using bench::now_s;
 
 Volume synthetic_phantom(const Params& p, double initial_filopodia_um, double filopodia_um, std::uint64_t seed) {
   const double a = p.cell.radius_um * std::sqrt(p.cell.elongation), b = p.cell.radius_um / std::sqrt(p.cell.elongation);
@@ -142,18 +142,6 @@ void write_texture(const std::filesystem::path& file, const Volume& phantom, con
   w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
   w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
   w.commit();
-}
-
-/// Wall time of one microscope invocation (argument parsing and input validation included), in process.
-double time_module(const std::vector<std::string>& args) {
-  std::vector<std::string> all = {"filogen-microscope"};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  const double t0 = now_s();
-  const auto inv = parse_module_command_line(Module::microscope, microscope::summary, static_cast<int>(argv.size()), argv.data());
-  microscope::run(*inv);
-  return now_s() - t0;
 }
 
 /// The expected camera signal of `blurred` (blur()'s box of `phantom`).
@@ -276,10 +264,11 @@ int main(int argc, char** argv) {
       const auto texture = run_dir / fmt::format("texture{}.h5", f);
       write_texture(texture, frame_phantom, p, f, sha, kPresetBodyParticles);
       texture_mb = static_cast<double>(std::filesystem::file_size(texture)) / 1e6;
-      module_frames.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(f), "--texture",
-                                           texture.string(), "--out", (run_dir / "image.h5").string(), "--tiff",
-                                           (run_dir / "t.tif").string(), "--cache-dir", (run_dir / "cache").string(),
-                                           "--log-level", "warn"}));
+      module_frames.push_back(bench::module_wall_s(
+          Module::microscope, microscope::run,
+          {"--params", params_file.string(), "--step", std::to_string(f), "--texture", texture.string(), "--out",
+           (run_dir / "image.h5").string(), "--tiff", (run_dir / "t.tif").string(), "--cache-dir",
+           (run_dir / "cache").string(), "--log-level", "warn"}));
       std::filesystem::remove(texture);
     }
     std::vector<double> later(module_frames.begin() + 1, module_frames.end());  // frame 1 computes the PSF

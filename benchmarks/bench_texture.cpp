@@ -19,7 +19,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -33,13 +32,14 @@
 #include "common/schema.h"
 #include "texture_module/synthetic.h"
 #include "texture_module/texture.h"
+#include "benchmarks/timing.h"
 
 using namespace filogen;
 using namespace filogen::texture;
 
 namespace {
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+using bench::now_s;
 
 struct Scene {
   TetMesh body;
@@ -109,18 +109,6 @@ void write_deformation(const std::filesystem::path& file, std::int64_t step, con
     for (std::size_t i = 1; i < b.points.size(); ++i) parent = add(b.points[i], b.radii[i], b.filopodium, b.branch, parent);
   }
   write_rest_deformation(file, p, s.body, s.body.centroid(), nodes);
-}
-
-/// Wall time of one module invocation (argument parsing and input validation included), in process.
-double time_module(const std::vector<std::string>& args) {
-  std::vector<std::string> all = {"filogen-texture"};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  const double t0 = now_s();
-  const auto inv = parse_module_command_line(Module::texture, summary, static_cast<int>(argv.size()), argv.data());
-  run(*inv);
-  return now_s() - t0;
 }
 
 }  // namespace
@@ -231,14 +219,16 @@ int main(int argc, char** argv) {
     const auto t = [&](int i) { return (tmp / fmt::format("texture{}.h5", i)).string(); };
     write_deformation(d(0), 0, sha, make_scene(p, preset.phospho, 0.0, {}, 0.0));
     const double module_init =
-        time_module({"--params", params_file.string(), "--step", "0", "--init", "--deformation", d(0), "--out", t(0),
-                     "--log-level", "error"});
+        bench::module_wall_s(Module::texture, run,
+                             {"--params", params_file.string(), "--step", "0", "--init", "--deformation", d(0), "--out",
+                              t(0), "--log-level", "error"});
     std::vector<double> module_steps;
     for (int s = 1; s <= steps; ++s) {
       write_deformation(d(s), s, sha, make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.01 * s));
-      module_steps.push_back(time_module({"--params", params_file.string(), "--step", std::to_string(s),
-                                          "--prev-deformation", d(s - 1), "--deformation", d(s), "--texture", t(s - 1),
-                                          "--out", t(s), "--log-level", "error"}));
+      module_steps.push_back(bench::module_wall_s(
+          Module::texture, run,
+          {"--params", params_file.string(), "--step", std::to_string(s), "--prev-deformation", d(s - 1),
+           "--deformation", d(s), "--texture", t(s - 1), "--out", t(s), "--log-level", "error"}));
       std::filesystem::remove(d(s - 1));
       if (s > 1) std::filesystem::remove(t(s - 1));  // step 0's holds the carriers the later ones link to
     }
