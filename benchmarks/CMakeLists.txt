@@ -4,7 +4,7 @@ target_link_libraries(filogen-bench-growth PRIVATE filogen_geometry)
 target_compile_definitions(filogen-bench-growth PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(filogen-bench-microscope bench_microscope.cpp)
-target_link_libraries(filogen-bench-microscope PRIVATE filogen_microscope)
+target_link_libraries(filogen-bench-microscope PRIVATE filogen_microscope FFTW3F::FFTW3F)
 target_compile_definitions(filogen-bench-microscope PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(filogen-bench-deformation bench_deformation.cpp)

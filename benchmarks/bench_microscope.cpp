@@ -8,14 +8,15 @@
 // filopodia reaching 2 µm (overexpressing) or 6 µm (phospho-defective) beyond the body, and prints:
 //   - PSF computation time, the PSF's size, and the relative L2 error of the image made with the
 //     Gaussian approximation against the one made with the preset's full model;
-//   - the microscope's time per frame (PSF, blur cropped to signal + PSF support, integration onto
-//     the camera grid, illumination, camera) with estimated FFT plans (the default), then with
+//   - the microscope's time per frame (PSF, blur cropped to signal + PSF support and integrated
+//     onto the camera grid's planes, illumination, camera) with estimated FFT plans (the default), then with
 //     fft_planning = "measure" (first frame plans and saves wisdom, the next loads it), against the
 //     paper's Table II (12 s and 36 s), with a cache folder as the module has (OUT/cache): frame 0
 //     computes the PSF and the kernel spectrum and saves them, later frames read them
 //     (microscope/cache.h); HDF5 input and output are not included;
-//   - on the same volume, the time of one plain full-volume FFT convolution with estimated plans
-//     (the physical limit), and our blur's ratio to it;
+//   - on the same volume, the time of one plain full-volume FFT convolution (the textbook one:
+//     FFTW's multi-threaded 3D plans, estimated, on the linear convolution's grid; the physical
+//     limit), and the ratio of our blur and z-integration to it;
 //   - the Gaussian approximation's time per frame and its image error against the full model;
 //   - the module itself as the supervisor runs it, in process (argument parsing, validation of the
 //     texture.h5 input, which also holds the carriers of the preset's ~1.6 M body particles, imaging,
@@ -23,6 +24,7 @@
 //     filopodia reach a different length each, so the FFT grid changes as in a run and a new grid
 //     computes its kernel spectrum (OUT/cache as the module keeps it).
 // Usage: filogen-bench-microscope [--threads T] [--frames F] [--run-frames N]
+#include <fftw3.h>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -144,10 +146,77 @@ void write_texture(const std::filesystem::path& file, const Volume& phantom, con
   w.commit();
 }
 
-/// The expected camera signal of `blurred` (blur()'s box of `phantom`).
-Volume camera_signal(const Volume& blurred, const Volume& phantom, const Params& p) {
+/// The textbook FFT convolution, the physical limit our blur is compared with: the whole phantom
+/// zero-padded to the linear convolution's grid (n + k − 1 raised to a fast size), FFTW's own
+/// multi-threaded 3D real-to-complex plans with the module's planning (estimate), the product
+/// with the PSF's spectrum, the 3D inverse, and the phantom's grid cut out.
+class PlainFftConvolution {
+ public:
+  PlainFftConvolution(const Psf& psf, const std::array<std::int64_t, 3>& shape, int threads) : shape_(shape) {
+    for (std::size_t a = 0; a < 3; ++a) padded_[a] = FftConvolver::fast_size(shape[a] + psf.shape[a] - 1);
+    const auto [pz, py, px] = padded_;
+    complex_ = static_cast<std::size_t>(pz * py * (px / 2 + 1));
+    real_ = fftwf_alloc_real(static_cast<std::size_t>(pz * py * px));
+    spectrum_ = fftwf_alloc_complex(complex_);
+    kernel_ = fftwf_alloc_complex(complex_);
+    fftwf_init_threads();
+    fftwf_plan_with_nthreads(threads);
+    const int n[3] = {static_cast<int>(pz), static_cast<int>(py), static_cast<int>(px)};
+    forward_ = fftwf_plan_dft_r2c(3, n, real_, spectrum_, FFTW_ESTIMATE);
+    inverse_ = fftwf_plan_dft_c2r(3, n, spectrum_, real_, FFTW_ESTIMATE);
+    std::fill_n(real_, pz * py * px, 0.0f);
+    const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
+    for (std::int64_t z = 0; z < psf.shape[0]; ++z)
+      for (std::int64_t y = 0; y < psf.shape[1]; ++y)
+        for (std::int64_t x = 0; x < psf.shape[2]; ++x)
+          real_[((z - cz + pz) % pz * py + (y - cy + py) % py) * px + (x - cx + px) % px] = psf.at(z, y, x);
+    fftwf_execute_dft_r2c(forward_, real_, kernel_);
+    const float scale = 1.0f / static_cast<float>(pz * py * px);
+    for (std::size_t i = 0; i < complex_; ++i) kernel_[i][0] *= scale, kernel_[i][1] *= scale;
+  }
+  ~PlainFftConvolution() {
+    fftwf_destroy_plan(forward_);
+    fftwf_destroy_plan(inverse_);
+    fftwf_free(real_);
+    fftwf_free(spectrum_);
+    fftwf_free(kernel_);
+  }
+  PlainFftConvolution(const PlainFftConvolution&) = delete;
+  PlainFftConvolution& operator=(const PlainFftConvolution&) = delete;
+  const std::array<std::int64_t, 3>& padded_shape() const { return padded_; }
+
+  void convolve(const float* in, float* out) {
+    const auto [pz, py, px] = padded_;
+    std::fill_n(real_, pz * py * px, 0.0f);
+    for (std::int64_t z = 0; z < shape_[0]; ++z)
+      for (std::int64_t y = 0; y < shape_[1]; ++y)
+        std::copy_n(in + (z * shape_[1] + y) * shape_[2], shape_[2], real_ + (z * py + y) * px);
+    fftwf_execute(forward_);
+    for (std::size_t i = 0; i < complex_; ++i) {
+      const float a = spectrum_[i][0], b = spectrum_[i][1], c = kernel_[i][0], d = kernel_[i][1];
+      spectrum_[i][0] = a * c - b * d;
+      spectrum_[i][1] = a * d + b * c;
+    }
+    fftwf_execute(inverse_);
+    for (std::int64_t z = 0; z < shape_[0]; ++z)
+      for (std::int64_t y = 0; y < shape_[1]; ++y)
+        std::copy_n(real_ + (z * py + y) * px, shape_[2], out + (z * shape_[1] + y) * shape_[2]);
+  }
+
+ private:
+  std::array<std::int64_t, 3> shape_{}, padded_{};
+  std::size_t complex_ = 0;
+  float* real_ = nullptr;
+  fftwf_complex* spectrum_ = nullptr;
+  fftwf_complex* kernel_ = nullptr;
+  fftwf_plan forward_ = nullptr, inverse_ = nullptr;
+};
+
+/// The expected camera signal of `phantom` imaged with `psf`, as the module computes it.
+Volume camera_signal(Volume phantom, const Psf& psf, const Params& p, int threads,
+                     const std::optional<std::filesystem::path>& cache, bool measure) {
   Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
-  integrate_onto(blurred, image);
+  blur_onto(std::move(phantom), psf, image, threads, cache, measure);
   apply_illumination(image, p.microscope.illumination_falloff);
   return image;
 }
@@ -205,22 +274,22 @@ int main(int argc, char** argv) {
     // (the first plans and saves wisdom, the second loads it).
     for (int f = 0; f < frames + 2; ++f) {
       const bool measure = f >= frames;
+      Volume input = phantom;  // the module moves its phantom in: the copy is not timed
       t0 = now_s();
       const Psf frame_psf = cached_psf(optics, phantom.voxel_size_um, cache);
       const double t_frame_psf = now_s() - t0;
-      const Volume blurred = blur(phantom, frame_psf, threads, cache, measure);
+      const Volume signal = camera_signal(std::move(input), frame_psf, p, threads, cache, measure);
       const double t_blur = now_s() - t0 - t_frame_psf;
-      const Volume signal = camera_signal(blurred, phantom, p);
       const auto counts = expose(signal, p.camera, 1, static_cast<std::uint64_t>(f), threads);
       const double t_frame = now_s() - t0;
       const char* what = !measure ? "estimated plans" : f == frames ? "measure: planning, wisdom saved" : "measure: wisdom loaded";
-      fmt::print("frame {} ({}{}): {:.3f} s (PSF {:.3f} s, blur {:.3f} s)  = {:.0f}x faster than Table II's {} s\n", f,
+      fmt::print("frame {} ({}{}): {:.3f} s (PSF {:.3f} s, blur and z-integration {:.3f} s)  = {:.0f}x faster than Table II's {} s\n", f,
                  what, f == 0 || f == frames ? ", caches filled" : ", caches read", t_frame, t_frame_psf, t_blur,
                  preset.paper_s / t_frame, preset.paper_s);
       if (f + 1 == frames) {  // on the estimated path
         // Physical limit: one full-volume FFT convolution with the same planning, planning excluded.
         t0 = now_s();
-        FftConvolver full(psf, phantom.shape, threads, std::nullopt);  // plans + PSF spectrum
+        PlainFftConvolution full(psf, phantom.shape, threads);  // plans + PSF spectrum
         std::vector<float> out(phantom.data.size());
         full.convolve(phantom.data.data(), out.data());
         const double t_full_from_scratch = now_s() - t0;
@@ -231,13 +300,18 @@ int main(int argc, char** argv) {
                    "ready, {:.3f} s from scratch; our blur / them = {:.2f}, {:.2f}\n",
                    full.padded_shape()[0], full.padded_shape()[1], full.padded_shape()[2], t_full, t_full_from_scratch,
                    t_blur / t_full, t_blur / t_full_from_scratch);
+        // The Gaussian approximation as the module runs it: a first frame fills the cache with its
+        // kernel spectrum, the timed second one reads it (as frames 1, 2, … above).
+        (void)camera_signal(phantom, gpsf, p, threads, cache, false);
+        Volume ginput = phantom;
         t0 = now_s();
-        const Volume gsignal = camera_signal(blur(phantom, gpsf, threads, std::nullopt), phantom, p);
+        const Volume gsignal = camera_signal(std::move(ginput), gpsf, p, threads, cache, false);
         const auto gcounts = expose(gsignal, p.camera, 1, 0, threads);
         const double t_gauss = now_s() - t0;
-        fmt::print("Gaussian approximation (separable, direct): {:.3f} s per frame = {:.0f}x faster than Table II; "
-                   "image's relative L2 error against the full model's {:.4f}\n",
-                   t_gauss, preset.paper_s / t_gauss, relative_l2(gsignal, signal));
+        fmt::print("Gaussian approximation ({} × {} × {} kernel, caches read): {:.3f} s per frame = {:.0f}x faster "
+                   "than Table II; image's relative L2 error against the full model's {:.4f}\n",
+                   gpsf.shape[0], gpsf.shape[1], gpsf.shape[2], t_gauss, preset.paper_s / t_gauss,
+                   relative_l2(gsignal, signal));
         (void)gcounts;
         (void)counts;
       }

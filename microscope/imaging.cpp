@@ -9,6 +9,7 @@
 #include <cmath>
 #include <complex>
 #include <mutex>
+#include <utility>
 
 #include "microscope/cache.h"
 #include "common/atomic_file.h"
@@ -23,16 +24,25 @@ std::size_t idx(const std::array<std::int64_t, 3>& shape, std::int64_t z, std::i
   return static_cast<std::size_t>((z * shape[1] + y) * shape[2] + x);
 }
 
+/// The lateral offset (z unused, y, x) of `in` on `out`'s lattice in output voxels, when both have
+/// one lateral voxel size and their origins differ by whole voxels; otherwise nullopt.
+std::optional<std::array<std::int64_t, 3>> lateral_offset(const Volume& in, const Volume& out) {
+  std::array<std::int64_t, 3> offset{};
+  for (std::size_t a = 1; a < 3; ++a) {
+    const double shift = (in.origin_um[a] - out.origin_um[a]) / out.voxel_size_um[a];
+    offset[a] = std::llround(shift);
+    if (std::abs(in.voxel_size_um[a] - out.voxel_size_um[a]) >= 1e-9 || std::abs(shift - static_cast<double>(offset[a])) >= 1e-6)
+      return std::nullopt;
+  }
+  return offset;
+}
+
 std::mutex& fftw_planner_mutex() {
   static std::mutex m;  // FFTW's planner is not thread-safe
   return m;
 }
 
-/// Weights of the integration of a 1D input grid onto a 1D output grid.
-struct AxisWeights {
-  std::vector<std::int64_t> first;               // per output: first input index
-  std::vector<std::vector<double>> weights;      // per output: weights of inputs first, first+1, ...
-};
+}  // namespace
 
 AxisWeights axis_weights(std::int64_t n_in, double d_in, double o_in, std::int64_t n_out, double d_out, double o_out) {
   AxisWeights w;
@@ -54,8 +64,6 @@ AxisWeights axis_weights(std::int64_t n_in, double d_in, double o_in, std::int64
   return w;
 }
 
-}  // namespace
-
 double Volume::sum() const {
   double s = 0.0;
   for (float v : data) s += v;
@@ -63,16 +71,56 @@ double Volume::sum() const {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The 3D transform is done as 2D transforms of the z-planes and 1D transforms along z over
+// blocks of kBlock columns gathered into contiguous memory (see FftConvolver's documentation):
+// each piece is a small single-threaded FFTW plan executed by every worker on its own data.
+namespace {
+constexpr std::int64_t kBlock = 16;  // spectrum columns per z-pass block (a 2 KB row of the grid)
+
+/// Per-worker scratch: one real plane and one block of columns.
+struct Scratch {
+  float* plane = nullptr;
+  fftwf_complex* block = nullptr;
+  Scratch(std::size_t plane_floats, std::size_t block_complex)
+      : plane(fftwf_alloc_real(plane_floats)), block(fftwf_alloc_complex(block_complex)) {
+    if (!plane || !block) throw Error(ExitCode::internal, "out of memory for the FFT's work buffers");
+  }
+  ~Scratch() {
+    fftwf_free(plane);
+    fftwf_free(block);
+  }
+  Scratch(const Scratch&) = delete;
+  Scratch& operator=(const Scratch&) = delete;
+};
+
+/// Runs work(scratch, i) for i in [0, n) on up to `threads` workers, each with its own Scratch.
+template <class F>
+void for_each_with_scratch(std::int64_t n, int threads, std::size_t plane_floats, std::size_t block_complex, F&& work) {
+  const std::int64_t workers = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n));
+  std::atomic<std::int64_t> next{0};
+  parallel_for(workers, static_cast<int>(workers), [&](std::int64_t) {
+    Scratch scratch(plane_floats, block_complex);
+    for (std::int64_t i; (i = next++) < n;) work(scratch, i);
+  });
+}
+}  // namespace
+
 struct FftConvolver::Plans {
-  fftwf_plan forward = nullptr, inverse = nullptr;
-  /// Out-of-place transforms: in place (one buffer, rows of 2·(px/2 + 1) floats) saves a 26 MB
-  /// grid but made FFTW's transforms 8–10 % slower on the overexpressing grid (96 × 224 × 320,
-  /// 2 threads, estimated plans), more than the fresh memory costs.
-  float* real = nullptr;
+  /// One z-plane: real (py × px) to its half spectrum (py × (px/2 + 1)) and back; single-threaded.
+  fftwf_plan plane_forward = nullptr, plane_inverse = nullptr;
+  /// kBlock contiguous columns of pz values, forward and backward; single-threaded.
+  fftwf_plan z_forward = nullptr, z_backward = nullptr;
+  /// The planes' spectra, [z][column], each plane `stride` complex values (py·(px/2+1) rounded up
+  /// to kBlock: every plane starts aligned and the z pass works on whole blocks; the padding
+  /// columns are kept at zero).
   fftwf_complex* spectrum = nullptr;
-  fftwf_complex* kernel = nullptr;            // computed here, or
-  std::unique_ptr<MappedKernel> cached_kernel;  // mapped from the cache folder
-  std::size_t real_size = 0, complex_size = 0;
+  /// The kernel's 3D spectrum, [column][kz] (as the z pass reads it), scaled by 1/N: computed
+  /// here, or mapped from the cache folder.
+  fftwf_complex* kernel = nullptr;
+  std::unique_ptr<MappedKernel> cached_kernel;
+  std::int64_t columns = 0, stride = 0;
+  std::size_t plane_floats = 0, block_complex = 0, kernel_complex = 0;
+  int threads = 1;
 };
 
 std::int64_t FftConvolver::fast_size(std::int64_t n) {
@@ -94,33 +142,51 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   for (std::size_t a = 0; a < 3; ++a)
     padded_[a] = fast_size(std::max(shape[a], period ? (*period)[a] : shape[a] + psf.shape[a] - 1));
   const auto [pz, py, px] = padded_;
-  const std::int64_t pxc = px / 2 + 1;
-  plans_->real_size = static_cast<std::size_t>(pz * py * px);
-  plans_->complex_size = static_cast<std::size_t>(pz * py * pxc);
-  plans_->real = fftwf_alloc_real(plans_->real_size);
-  plans_->spectrum = fftwf_alloc_complex(plans_->complex_size);
-  if (!plans_->real || !plans_->spectrum)
+  Plans& P = *plans_;
+  P.threads = std::max(1, threads);
+  P.columns = py * (px / 2 + 1);
+  P.stride = (P.columns + kBlock - 1) / kBlock * kBlock;
+  P.plane_floats = static_cast<std::size_t>(py * px);
+  P.block_complex = static_cast<std::size_t>(kBlock * pz);
+  P.kernel_complex = static_cast<std::size_t>(P.stride * pz);
+  P.spectrum = fftwf_alloc_complex(static_cast<std::size_t>(pz * P.stride));
+  if (!P.spectrum)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
+  for (std::int64_t z = 0; z < pz; ++z)  // the padding columns, never written by the plane transforms
+    std::fill_n(&P.spectrum[z * P.stride + P.columns][0], 2 * (P.stride - P.columns), 0.0f);
   {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
-    static std::once_flag init;
-    std::call_once(init, [] { fftwf_init_threads(); });
-    fftwf_plan_with_nthreads(std::max(1, threads));
+    const Scratch planning(P.plane_floats, P.block_complex);  // aligned as every worker's scratch
+    fftwf_plan_with_nthreads(1);
     if (wisdom_file && std::filesystem::exists(*wisdom_file)) fftwf_import_wisdom_from_filename(wisdom_file->c_str());
-    const int n[3] = {static_cast<int>(pz), static_cast<int>(py), static_cast<int>(px)};
-    auto plan_both = [&](unsigned flags) {
-      plans_->forward = fftwf_plan_dft_r2c(3, n, plans_->real, plans_->spectrum, flags);
-      plans_->inverse = fftwf_plan_dft_c2r(3, n, plans_->spectrum, plans_->real, flags);
-      return plans_->forward && plans_->inverse;
+    const int n_plane[2] = {static_cast<int>(py), static_cast<int>(px)};
+    const int n_z[1] = {static_cast<int>(pz)};
+    auto plan_all = [&](unsigned flags) {
+      P.plane_forward = fftwf_plan_dft_r2c(2, n_plane, planning.plane, P.spectrum, flags);
+      P.plane_inverse = fftwf_plan_dft_c2r(2, n_plane, P.spectrum, planning.plane, flags);
+      P.z_forward = fftwf_plan_many_dft(1, n_z, static_cast<int>(kBlock), planning.block, nullptr, 1,
+                                        static_cast<int>(pz), planning.block, nullptr, 1, static_cast<int>(pz),
+                                        FFTW_FORWARD, flags);
+      P.z_backward = fftwf_plan_many_dft(1, n_z, static_cast<int>(kBlock), planning.block, nullptr, 1,
+                                         static_cast<int>(pz), planning.block, nullptr, 1, static_cast<int>(pz),
+                                         FFTW_BACKWARD, flags);
+      return P.plane_forward && P.plane_inverse && P.z_forward && P.z_backward;
+    };
+    auto destroy_all = [&] {
+      for (fftwf_plan* plan : {&P.plane_forward, &P.plane_inverse, &P.z_forward, &P.z_backward})
+        if (*plan) fftwf_destroy_plan(std::exchange(*plan, nullptr));
     };
     bool measured_now = false;
-    if (!plan_both(FFTW_MEASURE | FFTW_WISDOM_ONLY)) {
-      if (plans_->forward) fftwf_destroy_plan(plans_->forward);
-      if (plans_->inverse) fftwf_destroy_plan(plans_->inverse);
+    // Planning with FFTW_MEASURE overwrites the planning arrays (the scratch and the spectrum's
+    // first plane, outside its padding columns): done before they hold anything.
+    if (!plan_all(FFTW_MEASURE | FFTW_WISDOM_ONLY)) {
+      destroy_all();
       measured_now = measure && wisdom_file;
       measured_plans = measured_now;
-      if (!plan_both(measured_now ? FFTW_MEASURE : FFTW_ESTIMATE))
+      if (!plan_all(measured_now ? FFTW_MEASURE : FFTW_ESTIMATE)) {
+        destroy_all();
         throw Error(ExitCode::internal, "FFTW could not make a plan");
+      }
     }
     if (measured_now) {
       // Atomic: a crash never leaves a half-written wisdom file.
@@ -138,77 +204,162 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   // cache folder keeps it.
   const std::string key =
       cache_dir ? kernel_key(psf, padded_, threads, measured_plans ? "measure" : "estimate") : std::string();
-  if (cache_dir && (plans_->cached_kernel = map_kernel(*cache_dir, key, plans_->complex_size))) {
+  if (cache_dir && (P.cached_kernel = map_kernel(*cache_dir, key, P.kernel_complex))) {
     kernel_from_cache_ = true;
     return;
   }
-  plans_->kernel = fftwf_alloc_complex(plans_->complex_size);
-  if (!plans_->kernel)
+  P.kernel = fftwf_alloc_complex(P.kernel_complex);
+  if (!P.kernel)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
-  auto* kernel = reinterpret_cast<float*>(plans_->kernel);
-  std::fill(plans_->real, plans_->real + plans_->real_size, 0.0f);
   const std::int64_t cz = psf.shape[0] / 2, cy = psf.shape[1] / 2, cx = psf.shape[2] / 2;
-  for (std::int64_t z = 0; z < psf.shape[0]; ++z)
-    for (std::int64_t y = 0; y < psf.shape[1]; ++y)
-      for (std::int64_t x = 0; x < psf.shape[2]; ++x) {
-        const std::int64_t wz = (z - cz + pz) % pz, wy = (y - cy + py) % py, wx = (x - cx + px) % px;
-        plans_->real[idx(padded_, wz, wy, wx)] = psf.at(z, y, x);
-      }
-  fftwf_execute_dft_r2c(plans_->forward, plans_->real, plans_->kernel);
+  const auto wrap = [](std::int64_t i, std::int64_t n) { return ((i % n) + n) % n; };
+  for_each_with_scratch(pz, P.threads, P.plane_floats, P.block_complex, [&](Scratch& s, std::int64_t wz) {
+    std::fill_n(s.plane, P.plane_floats, 0.0f);
+    for (std::int64_t z = 0; z < psf.shape[0]; ++z)  // the PSF planes that wrap onto grid plane wz
+      if (wrap(z - cz, pz) == wz)
+        for (std::int64_t y = 0; y < psf.shape[1]; ++y)
+          for (std::int64_t x = 0; x < psf.shape[2]; ++x)
+            s.plane[wrap(y - cy, py) * px + wrap(x - cx, px)] += psf.at(z, y, x);
+    fftwf_execute_dft_r2c(P.plane_forward, s.plane, P.spectrum + wz * P.stride);
+  });
   // Fold the 1/N of the unnormalised inverse into the kernel.
-  const float scale = 1.0f / static_cast<float>(plans_->real_size);
-  for (std::size_t i = 0; i < plans_->complex_size; ++i) {
-    plans_->kernel[i][0] *= scale;
-    plans_->kernel[i][1] *= scale;
-  }
-  if (cache_dir) write_kernel(*cache_dir, key, kernel, plans_->complex_size);
+  const float scale = 1.0f / static_cast<float>(pz * py * px);
+  for_each_with_scratch(P.stride / kBlock, P.threads, 0, P.block_complex, [&](Scratch& s, std::int64_t b) {
+    const std::int64_t c0 = b * kBlock;
+    for (std::int64_t z = 0; z < pz; ++z)
+      for (std::int64_t j = 0; j < kBlock; ++j) {
+        s.block[j * pz + z][0] = P.spectrum[z * P.stride + c0 + j][0];
+        s.block[j * pz + z][1] = P.spectrum[z * P.stride + c0 + j][1];
+      }
+    fftwf_execute_dft(P.z_forward, s.block, s.block);
+    for (std::int64_t i = 0; i < kBlock * pz; ++i) {
+      P.kernel[c0 * pz + i][0] = scale * s.block[i][0];
+      P.kernel[c0 * pz + i][1] = scale * s.block[i][1];
+    }
+  });
+  if (cache_dir) write_kernel(*cache_dir, key, reinterpret_cast<const float*>(P.kernel), P.kernel_complex);
 }
 
 FftConvolver::~FftConvolver() {
   std::lock_guard<std::mutex> lock(fftw_planner_mutex());
-  if (plans_->forward) fftwf_destroy_plan(plans_->forward);
-  if (plans_->inverse) fftwf_destroy_plan(plans_->inverse);
-  fftwf_free(plans_->real);
+  for (fftwf_plan plan : {plans_->plane_forward, plans_->plane_inverse, plans_->z_forward, plans_->z_backward})
+    if (plan) fftwf_destroy_plan(plan);
   fftwf_free(plans_->spectrum);
   fftwf_free(plans_->kernel);
 }
 
 void FftConvolver::convolve(const float* in, float* out) { convolve_box(in, shape_, {0, 0, 0}, out); }
 
-void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
-                                const std::array<std::int64_t, 3>& begin, float* out) {
+template <class ColumnOutput>
+void FftConvolver::forward_and_multiply(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                                        const std::array<std::int64_t, 3>& begin, ColumnOutput&& output) {
   for (std::size_t a = 0; a < 3; ++a)
     if (begin[a] < 0 || begin[a] + shape_[a] > in_shape[a])
-      throw std::logic_error("convolve_box: the box does not fit in the input");
-  float* r = plans_->real;
-  // The box, and zeros in the padding only: every float of the grid is written once.
-  const std::int64_t pz = padded_[0], px = padded_[2];
-  for (std::int64_t z = 0; z < shape_[0]; ++z) {
+      throw std::logic_error("FftConvolver: the box does not fit in the input");
+  Plans& P = *plans_;
+  const auto [pz, py, px] = padded_;
+  // 2D transforms of the box's planes (the grid's planes beyond the box are zero: not transformed).
+  for_each_with_scratch(shape_[0], P.threads, P.plane_floats, 0, [&](Scratch& s, std::int64_t z) {
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      float* to = r + idx(padded_, z, y, 0);
+      float* to = s.plane + y * px;
       std::copy_n(in + idx(in_shape, z + begin[0], y + begin[1], begin[2]), shape_[2], to);
       std::fill(to + shape_[2], to + px, 0.0f);
     }
-    std::fill(r + idx(padded_, z, shape_[1], 0), r + idx(padded_, z + 1, 0, 0), 0.0f);
-  }
-  std::fill(r + idx(padded_, shape_[0], 0, 0), r + idx(padded_, pz, 0, 0), 0.0f);
-  fftwf_execute(plans_->forward);
-  const float* kernel = plans_->cached_kernel ? plans_->cached_kernel->spectrum()
-                                             : reinterpret_cast<const float*>(plans_->kernel);
-  for (std::size_t i = 0; i < plans_->complex_size; ++i) {
-    const float a = plans_->spectrum[i][0], b = plans_->spectrum[i][1];
-    const float c = kernel[2 * i], d = kernel[2 * i + 1];
-    plans_->spectrum[i][0] = a * c - b * d;
-    plans_->spectrum[i][1] = a * d + b * c;
-  }
-  fftwf_execute(plans_->inverse);
-  for (std::int64_t z = 0; z < shape_[0]; ++z)
+    std::fill(s.plane + shape_[1] * px, s.plane + py * px, 0.0f);
+    fftwf_execute_dft_r2c(P.plane_forward, s.plane, P.spectrum + z * P.stride);
+  });
+  // Along z, block by block: gather, transform, multiply by the kernel, transform back, hand out.
+  const float* kernel = P.cached_kernel ? P.cached_kernel->spectrum() : reinterpret_cast<const float*>(P.kernel);
+  for_each_with_scratch(P.stride / kBlock, P.threads, 0, P.block_complex, [&](Scratch& s, std::int64_t b) {
+    const std::int64_t c0 = b * kBlock;
+    for (std::int64_t z = 0; z < shape_[0]; ++z)
+      for (std::int64_t j = 0; j < kBlock; ++j) {
+        s.block[j * pz + z][0] = P.spectrum[z * P.stride + c0 + j][0];
+        s.block[j * pz + z][1] = P.spectrum[z * P.stride + c0 + j][1];
+      }
+    for (std::int64_t j = 0; j < kBlock; ++j) std::fill_n(&s.block[j * pz + shape_[0]][0], 2 * (pz - shape_[0]), 0.0f);
+    fftwf_execute_dft(P.z_forward, s.block, s.block);
+    const float* k = kernel + 2 * c0 * pz;
+    for (std::int64_t i = 0; i < kBlock * pz; ++i) {
+      const float re = s.block[i][0], im = s.block[i][1], kr = k[2 * i], ki = k[2 * i + 1];
+      s.block[i][0] = re * kr - im * ki;
+      s.block[i][1] = re * ki + im * kr;
+    }
+    fftwf_execute_dft(P.z_backward, s.block, s.block);
+    output(s.block, c0);
+  });
+}
+
+template <class Complex, class PlaneOutput>
+void FftConvolver::inverse_planes(std::int64_t planes, Complex* spectra, PlaneOutput&& take) {
+  Plans& P = *plans_;
+  for_each_with_scratch(planes, P.threads, P.plane_floats, 0, [&](Scratch& s, std::int64_t o) {
+    // FFTW's c2r overwrites its input: every plane's spectrum is used once.
+    fftwf_execute_dft_c2r(P.plane_inverse, spectra + o * P.stride, s.plane);
+    take(o, s.plane);
+  });
+}
+
+void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                                const std::array<std::int64_t, 3>& begin, float* out) {
+  Plans& P = *plans_;
+  const std::int64_t pz = padded_[0], px = padded_[2];
+  // The z transform's result goes back into the planes of the box (the input has been read whole).
+  forward_and_multiply(in, in_shape, begin, [&](const fftwf_complex* block, std::int64_t c0) {
+    for (std::int64_t z = 0; z < shape_[0]; ++z)
+      for (std::int64_t j = 0; j < kBlock; ++j) {
+        P.spectrum[z * P.stride + c0 + j][0] = block[j * pz + z][0];
+        P.spectrum[z * P.stride + c0 + j][1] = block[j * pz + z][1];
+      }
+  });
+  inverse_planes(shape_[0], P.spectrum, [&](std::int64_t z, const float* plane) {
     for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      const float* from = r + idx(padded_, z, y, 0);
+      const float* from = plane + y * px;
       float* to = out + idx(shape_, z, y, 0);
       // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
       for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
     }
+  });
+}
+
+void FftConvolver::convolve_box_integrated(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                                           const std::array<std::int64_t, 3>& begin, const AxisWeights& planes,
+                                           float* out) {
+  Plans& P = *plans_;
+  const std::int64_t pz = padded_[0], px = padded_[2];
+  const auto n_out = static_cast<std::int64_t>(planes.first.size());
+  for (std::int64_t o = 0; o < n_out; ++o)
+    if (!planes.weights[o].empty() &&
+        (planes.first[o] < 0 || planes.first[o] + static_cast<std::int64_t>(planes.weights[o].size()) > shape_[0]))
+      throw std::logic_error("convolve_box_integrated: an output plane reaches outside the box");
+  fftwf_complex* sums = fftwf_alloc_complex(static_cast<std::size_t>(std::max<std::int64_t>(1, n_out) * P.stride));
+  if (!sums) throw Error(ExitCode::internal, "out of memory for the integrated planes' spectra");
+  const std::unique_ptr<fftwf_complex, void (*)(void*)> free_sums(sums, fftwf_free);
+  // Integration along z commutes with the inverse transform in y and x: the weighted sums of
+  // the planes are taken on their spectra, and only the output planes are transformed back.
+  forward_and_multiply(in, in_shape, begin, [&](const fftwf_complex* block, std::int64_t c0) {
+    for (std::int64_t o = 0; o < n_out; ++o) {
+      const std::vector<double>& w = planes.weights[o];
+      for (std::int64_t j = 0; j < kBlock; ++j) {
+        const fftwf_complex* column = block + j * pz + planes.first[o];
+        float re = 0.0f, im = 0.0f;
+        for (std::size_t k = 0; k < w.size(); ++k) {
+          re += static_cast<float>(w[k]) * column[k][0];
+          im += static_cast<float>(w[k]) * column[k][1];
+        }
+        sums[o * P.stride + c0 + j][0] = re;
+        sums[o * P.stride + c0 + j][1] = im;
+      }
+    }
+  });
+  inverse_planes(n_out, sums, [&](std::int64_t o, const float* plane) {
+    for (std::int64_t y = 0; y < shape_[1]; ++y) {
+      const float* from = plane + y * px;
+      float* to = out + (o * shape_[1] + y) * shape_[2];
+      // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
+      for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
+    }
+  });
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -375,6 +526,43 @@ Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std
   return out;
 }
 
+void blur_onto(Volume phantom, const Psf& psf, Volume& image, int threads,
+               const std::optional<std::filesystem::path>& cache_dir, bool measure) {
+  const BlurRegion region = blur_region(phantom, psf.shape);
+  Volume box;  // blur()'s result grid (its values are never stored on the fused path)
+  box.shape = region.box.shape();
+  box.voxel_size_um = phantom.voxel_size_um;
+  for (std::size_t a = 0; a < 3; ++a)
+    box.origin_um[a] = phantom.origin_um[a] + static_cast<double>(region.box.begin[a]) * phantom.voxel_size_um[a];
+  const auto lateral = lateral_offset(box, image);
+  if (region.signal.empty() || !lateral) {
+    integrate_onto(blur(std::move(phantom), psf, threads, cache_dir, measure), image);
+    return;
+  }
+  for (std::size_t a = 0; a < 3; ++a)
+    if (std::abs(psf.voxel_size_um[a] - phantom.voxel_size_um[a]) > 1e-6 * phantom.voxel_size_um[a])
+      throw std::logic_error("blur_onto: the PSF is not sampled on the phantom's voxel size");
+  FftConvolver conv(psf, box.shape, threads, cache_dir, measure, region.period);
+  log::debug("blur: signal + PSF reach {} × {} × {} of the phantom's {} × {} × {}, FFT grid {} × {} × {}, kernel "
+             "spectrum {}, integrated onto {} planes",
+             box.shape[0], box.shape[1], box.shape[2], phantom.shape[0], phantom.shape[1], phantom.shape[2],
+             conv.padded_shape()[0], conv.padded_shape()[1], conv.padded_shape()[2],
+             conv.kernel_from_cache() ? "from the cache" : "computed", image.shape[0]);
+  const AxisWeights wz = axis_weights(box.shape[0], box.voxel_size_um[0], box.origin_um[0], image.shape[0],
+                                      image.voxel_size_um[0], image.origin_um[0]);
+  const std::int64_t ny = box.shape[1], nx = box.shape[2];
+  std::vector<float> planes(static_cast<std::size_t>(image.shape[0] * ny * nx));
+  conv.convolve_box_integrated(phantom.data.data(), phantom.shape, region.box.begin, wz, planes.data());
+  std::fill(image.data.begin(), image.data.end(), 0.0f);
+  const std::array<std::int64_t, 3>& offset = *lateral;
+  const std::int64_t y0 = std::max<std::int64_t>(0, -offset[1]), y1 = std::min(ny, image.shape[1] - offset[1]);
+  const std::int64_t x0 = std::max<std::int64_t>(0, -offset[2]), x1 = std::min(nx, image.shape[2] - offset[2]);
+  for (std::int64_t o = 0; o < image.shape[0]; ++o)
+    for (std::int64_t y = y0; y < y1; ++y)
+      std::copy(&planes[static_cast<std::size_t>((o * ny + y) * nx + x0)], &planes[static_cast<std::size_t>((o * ny + y) * nx + x1)],
+                &image.data[idx(image.shape, o, y + offset[1], x0 + offset[2])]);
+}
+
 Volume output_grid(const Volume& v, const std::array<double, 3>& voxel) {
   Volume out;
   out.voxel_size_um = voxel;
@@ -388,20 +576,12 @@ Volume output_grid(const Volume& v, const std::array<double, 3>& voxel) {
   return out;
 }
 
+
 void integrate_onto(const Volume& in, Volume& out) {
   std::fill(out.data.begin(), out.data.end(), 0.0f);
   if (in.size() == 0) return;
-  // The lateral offset of `in` on `out`'s lattice, when both have one lateral voxel size and
-  // their origins differ by whole voxels.
-  std::array<std::int64_t, 3> offset{};
-  bool same_lateral_lattice = true;
-  for (std::size_t a = 1; a < 3; ++a) {
-    const double shift = (in.origin_um[a] - out.origin_um[a]) / out.voxel_size_um[a];
-    offset[a] = std::llround(shift);
-    same_lateral_lattice = same_lateral_lattice && std::abs(in.voxel_size_um[a] - out.voxel_size_um[a]) < 1e-9 &&
-                           std::abs(shift - static_cast<double>(offset[a])) < 1e-6;
-  }
-  if (same_lateral_lattice) {
+  if (const auto lateral = lateral_offset(in, out)) {
+    const std::array<std::int64_t, 3>& offset = *lateral;
     // The usual case (camera pixel = phantom voxel laterally): integrate along z only, over the
     // rows of `in` that fall on `out`.
     const AxisWeights wz = axis_weights(in.shape[0], in.voxel_size_um[0], in.origin_um[0], out.shape[0],

@@ -29,6 +29,17 @@ struct Volume {
   double sum() const;
 };
 
+/// The integration of a 1D input grid onto a 1D output grid: output i receives input
+/// first[i] + k with weight weights[i][k], the fraction of that input cell's extent inside
+/// output cell i (empty when the output cell misses the input grid).
+struct AxisWeights {
+  std::vector<std::int64_t> first;           ///< per output: its first input index
+  std::vector<std::vector<double>> weights;  ///< per output: the weights of inputs first, first + 1, ...
+};
+/// The weights for an input grid of `n_in` cells of `d_in` centred from `o_in` onto an output grid
+/// of `n_out` cells of `d_out` centred from `o_out` (same units).
+AxisWeights axis_weights(std::int64_t n_in, double d_in, double o_in, std::int64_t n_out, double d_out, double o_out);
+
 /// Linear (zero-padded, never wrapping) convolution of volumes of one shape with one PSF by
 /// real-to-complex FFTs (FFTW, single precision, multi-threaded). The PSF spectrum and the
 /// plans are made once and reused for every volume; with a cache folder the PSF spectrum is read
@@ -39,6 +50,16 @@ struct Volume {
 /// wisdom file for later steps and runs; otherwise FFTW_ESTIMATE (no planning time). Estimated
 /// plans give bit-identical results for any thread count (checked for 1 and 2 threads); measured
 /// plans are chosen by timing, so a rerun elsewhere may differ in the last bits.
+///
+/// How the 3D transform is done: 2D transforms of the z-planes (each by one worker, the grid's
+/// planes beyond the box being zero are not transformed), then along z on blocks of 16 spectrum
+/// columns gathered into contiguous memory, where the kernel is multiplied in and the block
+/// transformed back at once; then 2D inverse transforms of only the planes the caller needs.
+/// Every piece is a small single-threaded FFTW plan that each worker executes on its own data,
+/// so the result does not depend on the thread count. On the overexpressing grid (96 × 224 × 320,
+/// 2 threads, estimated plans) this took 35 ms per convolution where FFTW's own estimated 3D
+/// plans took 46 ms (FFTW_ESTIMATE picks poor 3D plans: measured 3D plans took 20 ms), and for the
+/// z-integrated image (13 output planes) 27 ms.
 class FftConvolver {
  public:
   /// `period`: the FFT grid per axis (each at least `shape`, raised to fast_size). By default
@@ -61,6 +82,13 @@ class FftConvolver {
   /// the input is read whole into the FFT grid before anything is written.
   void convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
                     const std::array<std::int64_t, 3>& begin, float* out);
+  /// The same sub-box convolved and integrated along z onto output planes: plane o of `out`
+  /// (row-major, planes.first.size() × shape[1] × shape[2]) = Σ_k planes.weights[o][k] ·
+  /// (in ⊛ psf)(planes.first[o] + k), z indices of the box, clipped at 0 after the sum. The
+  /// integration is done on the planes' 2D spectra (it commutes with the inverse transform in y
+  /// and x), so only the output planes are transformed back and the blurred box is never stored.
+  void convolve_box_integrated(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                               const std::array<std::int64_t, 3>& begin, const AxisWeights& planes, float* out);
   /// The padded FFT grid: per axis the period asked for (default n + k − 1) raised to the next
   /// size of the form 2^a 3^b 5^c 7^d.
   const std::array<std::int64_t, 3>& padded_shape() const { return padded_; }
@@ -69,6 +97,17 @@ class FftConvolver {
   static std::int64_t fast_size(std::int64_t n);
 
  private:
+  /// The forward transform of the box, the product with the kernel's spectrum and the inverse
+  /// transform along z; output(block, c0) receives each block of columns c0, c0 + 1, ... as
+  /// [column][z] (16 columns of padded_[0] complex values).
+  template <class ColumnOutput>
+  void forward_and_multiply(const float* in, const std::array<std::int64_t, 3>& in_shape,
+                            const std::array<std::int64_t, 3>& begin, ColumnOutput&& output);
+  /// The 2D inverse transforms of `planes` plane spectra (laid out as the spectrum's planes);
+  /// take(o, plane) receives each real plane (padded_[1] × padded_[2]).
+  template <class Complex, class PlaneOutput>
+  void inverse_planes(std::int64_t planes, Complex* spectra, PlaneOutput&& take);
+
   struct Plans;
   std::unique_ptr<Plans> plans_;
   std::array<std::int64_t, 3> shape_{}, padded_{};
@@ -135,6 +174,17 @@ std::int64_t fft_ladder_size(std::int64_t n);
 /// (move it in when it is not needed afterwards; a fresh process pays for every new page).
 Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
             bool measure = false);
+
+/// integrate_onto(blur(phantom, psf, …), image), computed without storing the blurred box when
+/// the camera pixel is the phantom voxel laterally on one lattice (the usual case):
+/// FftConvolver::convolve_box_integrated, which transforms back only the image's z-planes, for
+/// any PSF — a separable one too, for which this is faster than blur()'s direct 1D passes (on
+/// the overexpressing preset's Gaussian approximation ~0.03 s against 0.11 s per frame).
+/// Otherwise, and for a phantom without signal, exactly blur() then integrate_onto().
+/// The fused path clips FFT round-off below 0 after the z-integration instead of before: the
+/// images differ by round-off (relative 1e-6 of the peak in the tests).
+void blur_onto(Volume phantom, const Psf& psf, Volume& image, int threads,
+               const std::optional<std::filesystem::path>& cache_dir, bool measure = false);
 
 /// The camera grid covering the same field as `v`: `voxel_size_um` (z, y, x), as many voxels as
 /// fit the field (at least one), centred on it.

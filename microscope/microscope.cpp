@@ -62,10 +62,9 @@ void run(const ModuleInvocation& inv) {
   const Psf psf = cached_psf(optics, phantom.voxel_size_um, cache);
   const double t_psf = seconds_since(t0);
   Volume image = output_grid(phantom, {p.microscope.voxel_size_z_um, p.microscope.voxel_size_xy_um, p.microscope.voxel_size_xy_um});
-  const Volume blurred = blur(std::move(phantom), psf, threads, cache, p.microscope.fft_planning == "measure");
+  blur_onto(std::move(phantom), psf, image, threads, cache, p.microscope.fft_planning == "measure");
   const double t_blur = seconds_since(t0);
 
-  integrate_onto(blurred, image);
   apply_illumination(image, p.microscope.illumination_falloff);
   const std::vector<std::uint16_t> counts =
       expose(image, p.camera, static_cast<std::uint64_t>(p.run.seed), static_cast<std::uint64_t>(inv.step), threads);

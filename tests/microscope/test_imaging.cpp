@@ -248,6 +248,45 @@ TEST(Convolution, SeparablePsfTakesTheDirectPathWithTheSameResult) {
   EXPECT_NEAR(direct.sum(), phantom.sum(), kFftRelativeTolerance * phantom.sum());
 }
 
+TEST(Convolution, TheFusedZIntegrationEqualsBlurThenIntegrate) {
+  // blur_onto integrates along z on the planes' spectra and transforms back only the camera's
+  // planes; it must give integrate_onto(blur()) up to FFT round-off, on the camera's lateral
+  // lattice (the fused path) and off it (the fallback), and the same bits for 1 and 2 threads.
+  const Psf psf = test_psf({9, 7, 5}, 0.125);
+  Volume phantom = zero_volume({48, 30, 34}, 0.125);
+  Rng rng(12, "test", 0, 0);
+  for (int i = 0; i < 300; ++i) at(phantom, 10 + rng.below(26), 6 + rng.below(18), 8 + rng.below(20)) += 64.0f;
+  for (const std::array<double, 3> camera_voxel : {std::array<double, 3>{1.0, 0.125, 0.125}, {0.7, 0.25, 0.25}}) {
+    Volume reference = output_grid(phantom, camera_voxel), fused = reference, fused_one_thread = reference;
+    integrate_onto(blur(phantom, psf, 2, std::nullopt), reference);
+    blur_onto(phantom, psf, fused, 2, std::nullopt);
+    blur_onto(phantom, psf, fused_one_thread, 1, std::nullopt);
+    EXPECT_EQ(fused.data, fused_one_thread.data);
+    double peak = 0.0, max_err = 0.0;
+    for (std::size_t i = 0; i < reference.data.size(); ++i) {
+      peak = std::max(peak, static_cast<double>(reference.data[i]));
+      max_err = std::max(max_err, static_cast<double>(std::abs(fused.data[i] - reference.data[i])));
+    }
+    EXPECT_LT(max_err, kFftRelativeTolerance * peak) << camera_voxel[0];
+    EXPECT_NEAR(fused.sum(), phantom.sum(), kFftRelativeTolerance * phantom.sum());
+  }
+  // A phantom without signal images to zero.
+  Volume empty = output_grid(phantom, {1.0, 0.125, 0.125});
+  blur_onto(zero_volume(phantom.shape, 0.125), psf, empty, 2, std::nullopt);
+  EXPECT_EQ(empty.sum(), 0.0);
+}
+
+TEST(Convolution, TheResultDoesNotDependOnTheThreadCount) {
+  const Psf psf = test_psf({7, 5, 9}, 0.1);
+  Volume phantom = zero_volume({21, 37, 26}, 0.1);  // odd plane sizes: padded spectrum columns
+  Rng rng(13, "test", 0, 0);
+  for (float& v : phantom.data) v = static_cast<float>(rng.uniform());
+  std::vector<float> one(phantom.data.size()), two(phantom.data.size());
+  FftConvolver(psf, phantom.shape, 1, std::nullopt).convolve(phantom.data.data(), one.data());
+  FftConvolver(psf, phantom.shape, 2, std::nullopt).convolve(phantom.data.data(), two.data());
+  EXPECT_EQ(one, two);
+}
+
 TEST(FastSize, OnlySmallPrimeFactors) {
   EXPECT_EQ(FftConvolver::fast_size(1), 1);
   EXPECT_EQ(FftConvolver::fast_size(11), 12);
