@@ -654,18 +654,25 @@ void apply_illumination(Volume& v, double falloff) {
 std::vector<std::uint16_t> expose(const Volume& signal, const CameraParams& c, std::uint64_t seed, std::uint64_t step,
                                   int threads) {
   std::vector<std::uint16_t> out(signal.data.size());
-  const double per_unit = c.quantum_efficiency * c.photons_per_unit;
-  const double dark = c.dark_current_e_per_s * c.exposure_s;
-  const double max_count = std::ldexp(1.0, static_cast<int>(c.bit_depth)) - 1.0;
   const std::int64_t plane = signal.shape[1] * signal.shape[2];
-  parallel_for(signal.shape[0], threads, [&](std::int64_t z) {
+  parallel_for(signal.shape[0], threads, [&, camera = c](std::int64_t z) {
+    // Everything the loop reads is copied to this worker: read through the caller's frame after
+    // every (opaque) call into the Rng, the caller's stack lines bounced between the cores and
+    // two threads ran slower than one.
+    const double per_unit = camera.quantum_efficiency * camera.photons_per_unit;
+    const double dark = camera.dark_current_e_per_s * camera.exposure_s;
+    const double max_count = std::ldexp(1.0, static_cast<int>(camera.bit_depth)) - 1.0;
+    const double full_well = camera.full_well_e, gain = camera.gain_adu_per_e, read_noise = camera.read_noise_e,
+                 offset = camera.offset_adu;
+    const float* in = signal.data.data() + z * plane;
+    std::uint16_t* to = out.data() + z * plane;
     Rng rng(seed, "microscope", step, static_cast<std::uint64_t>(z));
-    for (std::int64_t i = z * plane; i < (z + 1) * plane; ++i) {
-      const double mean = per_unit * std::max(0.0f, signal.data[static_cast<std::size_t>(i)]) + dark;
-      const double electrons = std::min(static_cast<double>(rng.poisson(mean)), c.full_well_e);
-      const double counts = c.gain_adu_per_e * (electrons + c.read_noise_e * rng.normal()) + c.offset_adu;
+    for (std::int64_t i = 0; i < plane; ++i) {
+      const double mean = per_unit * std::max(0.0f, in[i]) + dark;
+      const double electrons = std::min(static_cast<double>(rng.poisson(mean)), full_well);
+      const double counts = gain * (electrons + read_noise * rng.normal()) + offset;
       // Rounded to the nearest count (+0.5 and truncation: the value is ≥ 0 after the clamp).
-      out[static_cast<std::size_t>(i)] = static_cast<std::uint16_t>(std::clamp(counts, 0.0, max_count) + 0.5);
+      to[i] = static_cast<std::uint16_t>(std::clamp(counts, 0.0, max_count) + 0.5);
     }
   });
   return out;

@@ -116,17 +116,24 @@ void advect_body_particles(BodyParticles& particles, const TetMesh& next, int th
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> in_inverted(static_cast<std::size_t>(blocks), 0);
   parallel_for(blocks, threads, [&](std::int64_t b) {
+    // Counted in a local: neighbouring blocks' entries of in_inverted share a cache line, and
+    // incrementing them in the loop made the two threads slower than one.
+    std::int64_t count = 0;
+    const std::int32_t* tet = particles.tet.data();
+    const float* barycentric = particles.barycentric.data();
+    float* position = particles.position.data();
     for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
       const auto u = static_cast<std::size_t>(i);
-      const auto t = static_cast<std::size_t>(particles.tet[u]);
+      const auto t = static_cast<std::size_t>(tet[u]);
       std::array<double, 4> l;
-      for (std::size_t k = 0; k < 4; ++k) l[k] = particles.barycentric[4 * u + k];
+      for (std::size_t k = 0; k < 4; ++k) l[k] = barycentric[4 * u + k];
       const Vec3 p = next.point(t, l);
-      particles.position[3 * u] = static_cast<float>(p.x);
-      particles.position[3 * u + 1] = static_cast<float>(p.y);
-      particles.position[3 * u + 2] = static_cast<float>(p.z);
-      in_inverted[static_cast<std::size_t>(b)] += inverted[t];
+      position[3 * u] = static_cast<float>(p.x);
+      position[3 * u + 1] = static_cast<float>(p.y);
+      position[3 * u + 2] = static_cast<float>(p.z);
+      count += inverted[t];
     }
+    in_inverted[static_cast<std::size_t>(b)] = count;
   });
   stats.particles_in_inverted = 0;
   for (std::int64_t c : in_inverted) stats.particles_in_inverted += c;

@@ -92,17 +92,25 @@ std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positio
     const auto n = static_cast<std::int64_t>(pos.size() / 3);
     const std::int64_t blocks = (n + kBlock - 1) / kBlock;
     std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), stray(static_cast<std::size_t>(blocks), 0);
-    parallel_for(blocks, threads, [&](std::int64_t b) {
+    parallel_for(blocks, threads, [&, grid = grid](std::int64_t b) {
+      // Counted in locals (neighbouring blocks' entries share a cache line) and with the grid
+      // copied to this worker (read through the caller's frame it bounced between the cores).
+      std::int64_t block_clipped = 0, block_stray = 0;
+      const float* p = pos.data();
+      std::uint32_t* count = counts.data();
+      const std::uint16_t* label = labels.data();
       for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
         const auto u = static_cast<std::size_t>(3 * i);
-        const std::int64_t v = grid.voxel_of({pos[u], pos[u + 1], pos[u + 2]});
+        const std::int64_t v = grid.voxel_of({p[u], p[u + 1], p[u + 2]});
         if (v < 0) {
-          ++clipped[static_cast<std::size_t>(b)];
+          ++block_clipped;
           continue;
         }
-        std::atomic_ref<std::uint32_t>(counts[static_cast<std::size_t>(v)]).fetch_add(1, std::memory_order_relaxed);
-        if (body && labels[static_cast<std::size_t>(v)] != kBodyLabel) ++stray[static_cast<std::size_t>(b)];
+        std::atomic_ref<std::uint32_t>(count[static_cast<std::size_t>(v)]).fetch_add(1, std::memory_order_relaxed);
+        if (body && label[static_cast<std::size_t>(v)] != kBodyLabel) ++block_stray;
       }
+      clipped[static_cast<std::size_t>(b)] = block_clipped;
+      stray[static_cast<std::size_t>(b)] = block_stray;
     });
     for (std::size_t b = 0; b < clipped.size(); ++b) {
       stats.clipped_particles += clipped[b];
