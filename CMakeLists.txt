@@ -31,6 +31,7 @@ find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 add_link_options(LINKER:--as-needed)
 find_package(ZLIB REQUIRED)  # compresses the images' chunks in parallel (common/h5.cpp)
 # libdeflate inflates the images' chunks when they are read (common/h5.cpp, 3-4x faster than zlib)
+# and deflates the mostly-signal ones (the camera image) when they are written
 find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
 find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 find_package(CGAL 5.4 REQUIRED)

@@ -271,9 +271,10 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
 }
 
 /// Writes `data` (row-major, `dims`) into the chunked shuffle + deflate dataset `ds` chunk by
-/// chunk: the chunks are shuffled and deflated on default_threads() threads, exactly as HDF5's own
-/// filters would (so readers decode them with the standard pipeline), and all-zero chunks are
-/// skipped. False on a write error.
+/// chunk: the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is
+/// faster for the chunk's content) on default_threads() threads, exactly as HDF5's own filters
+/// would (so readers decode them with the standard pipeline), and all-zero chunks are skipped.
+/// False on a write error.
 template <class T>
 bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
   const std::int64_t total = grid.count();
@@ -289,16 +290,30 @@ bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
       out.clear();
       // The chunk at full size, zero beyond the dataset's extent.
       std::vector<T> values(elements, T{});
-      bool any = false;
+      std::size_t non_zero = 0;
       grid.for_each_row(grid.origin(first + k), [&](hsize_t from, hsize_t to, hsize_t width) {
-        for (hsize_t x = 0; x < width; ++x) any |= (values[to + x] = data[from + x]) != T{};
+        for (hsize_t x = 0; x < width; ++x) non_zero += (values[to + x] = data[from + x]) != T{};
       });
-      if (!any) return;  // left unallocated: read back as the fill value 0
+      if (non_zero == 0) return;  // left unallocated: read back as the fill value 0
       std::vector<Bytef> shuffled(elements * sizeof(T));
       shuffle(reinterpret_cast<const Bytef*>(values.data()), elements, sizeof(T), shuffled.data());
-      // zlib's run-length strategy (matches at distance 1 only): on the texture.h5 of an
-      // overexpressing frame the phantom's chunks came out 30 % smaller (0.36 against 0.52 MB)
-      // and 5-10 % faster than with the default strategy; the stream is ordinary deflate.
+      if (2 * non_zero > elements) {
+        // Mostly signal (the camera's image, all noise and offset): libdeflate's level 1, which on
+        // an overexpressing frame's image.h5 took 10 ms against zlib's 24 ms (one thread) for
+        // 0.57 against 0.55 MB. It loses on mostly-zero chunks (below).
+        libdeflate_compressor* compressor = libdeflate_alloc_compressor(kDeflateLevel);
+        if (!compressor) return void(failed = true);
+        out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
+        const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
+        libdeflate_free_compressor(compressor);
+        if (size == 0) return void(failed = true);
+        out.resize(size);
+        return;
+      }
+      // Mostly background (phantoms and labels): zlib's run-length strategy (matches at distance 1
+      // only). On the texture.h5 of an overexpressing frame the phantom's chunks came out 30 %
+      // smaller (0.36 against 0.52 MB) and 5-10 % faster than with the default strategy, and
+      // faster than libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
       z_stream stream{};
       if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return void(failed = true);
       out.resize(deflateBound(&stream, static_cast<uLong>(shuffled.size())));
@@ -324,8 +339,8 @@ bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
 }  // namespace
 
 namespace detail {
-template <class T>
-std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
+template <class T, class Out>
+std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
   Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
   Handle type(H5Dget_type(ds), H5Tclose);
   if (!dcpl.valid() || !type.valid() || H5Pget_layout(dcpl.get()) != H5D_CHUNKED ||
@@ -373,7 +388,7 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
   parallel_for(grid.count(), default_threads(), [&](std::int64_t c) {
     const Raw& r = raw[static_cast<std::size_t>(c)];
     if (r.data.empty()) {
-      grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t, hsize_t width) { std::fill_n(out + to, width, T{}); });
+      grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t, hsize_t width) { std::fill_n(out + to, width, Out{}); });
       return;
     }
     std::vector<unsigned char> shuffled(bytes), values(bytes);
@@ -392,7 +407,8 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
     else unshuffle(shuffled.data(), elements, sizeof(T), values.data());
     const T* chunk_values = reinterpret_cast<const T*>(values.data());
     grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t from, hsize_t width) {
-      std::memcpy(out + to, chunk_values + from, width * sizeof(T));
+      if constexpr (std::is_same_v<T, Out>) std::memcpy(out + to, chunk_values + from, width * sizeof(T));
+      else std::copy_n(chunk_values + from, width, out + to);  // converted as it is placed
     });
   });
   return !corrupt;
@@ -400,12 +416,25 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out) {
 
 template <class T>
 bool read_all(hid_t ds, T* out) {
-  if (const std::optional<bool> decoded = read_shuffled_deflate_chunks(ds, out)) return *decoded;
+  if (const std::optional<bool> decoded = read_shuffled_deflate_chunks<T, T>(ds, out)) return *decoded;
   return H5Dread(ds, native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) >= 0;
 }
 
+bool read_all_as_float(hid_t ds, Dtype dtype, float* out) {
+  std::optional<bool> decoded;
+  switch (dtype) {
+    case Dtype::float32: decoded = read_shuffled_deflate_chunks<float, float>(ds, out); break;
+    case Dtype::uint32: decoded = read_shuffled_deflate_chunks<std::uint32_t, float>(ds, out); break;
+    case Dtype::uint16: decoded = read_shuffled_deflate_chunks<std::uint16_t, float>(ds, out); break;
+    case Dtype::uint8: decoded = read_shuffled_deflate_chunks<std::uint8_t, float>(ds, out); break;
+    default: break;  // read by HDF5's own conversion
+  }
+  if (decoded) return *decoded;
+  return H5Dread(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) >= 0;
+}
+
 #define FILOGEN_READ_ALL(T)                                                     \
-  template std::optional<bool> read_shuffled_deflate_chunks(hid_t, T*);        \
+  template std::optional<bool> read_shuffled_deflate_chunks<T, T>(hid_t, T*);  \
   template bool read_all(hid_t, T*);
 FILOGEN_READ_ALL(double)
 FILOGEN_READ_ALL(float)
@@ -607,6 +636,20 @@ struct Reader::Impl {
   /// The datasets the caller said it reads (empty: all); read<T>() refuses the others, whose
   /// values were not checked.
   std::set<std::string> used;
+  /// The compressed ones among them (the images): validation checks their structure only, and
+  /// read<T>() / read_as_float() check their values as they decode them, so an image is decoded
+  /// once, straight into the type the caller wants.
+  std::set<std::string> checked_on_read;
+
+  /// The checks validation would have made of `path`'s values, on the values read; `read` is the
+  /// decoder's verdict.
+  template <class T>
+  void check_read(const std::string& path, bool read, const T* values, std::size_t count) const {
+    if (!read)
+      throw InputError(fmt::format("{}: dataset {} cannot be read: the file is truncated or corrupt", this->path.string(), path));
+    if (checked_on_read.count(path) && !detail::value_range(values, count).finite)
+      throw InputError(fmt::format("{}: dataset {} holds NaN or infinite values", this->path.string(), path));
+  }
 };
 
 Reader::Reader(const std::filesystem::path& file, FileKind kind) : Reader(file, kind, std::vector<std::string>{}) {}
@@ -620,9 +663,14 @@ Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vect
     if (!schema(kind).find(path))
       throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
   impl_->used.insert(used.begin(), used.end());
+  std::set<std::string> checked_now;  // values read, checked and kept by validation
+  for (const std::string& path : used) {
+    const DatasetSpec& spec = *schema(kind).find(path);
+    (spec.compress && spec.index_into.empty() ? impl_->checked_on_read : checked_now).insert(path);
+  }
   detail::ValueSource values;
   values.retain = &impl_->retained;
-  if (!used.empty()) values.values_of = &impl_->used;
+  if (!used.empty()) values.values_of = &checked_now;
   impl_->summary = detail::validate_file(file, kind, values);
   impl_->file = Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) throw InputError(fmt::format("{}: cannot open the HDF5 file", file.string()));
@@ -677,8 +725,33 @@ Array<T> Reader::read(const std::string& path) const {
   std::size_t count = 1;
   for (std::size_t s : out.shape) count *= s;
   out.data.resize(count);
-  if (count > 0 && !detail::read_all(ds.get(), out.data.data()))
-    throw InputError(fmt::format("{}: dataset {} cannot be read (corrupt file?)", impl_->path.string(), path));
+  if (count > 0) impl_->check_read(path, detail::read_all(ds.get(), out.data.data()), out.data.data(), count);
+  return out;
+}
+
+Array<float> Reader::read_as_float(const std::string& path) const {
+  const DatasetSpec* spec = schema(impl_->kind).find(path);
+  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
+  if (spec->dtype == Dtype::string) throw std::logic_error(fmt::format("{} is a string dataset", path));
+  if (!impl_->used.empty() && !impl_->used.count(path))
+    throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", impl_->path.string(),
+                                       join({impl_->used.begin(), impl_->used.end()}, ", ")));
+  Array<float> out;
+  if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
+    std::visit([&](const auto& values) { out.data.assign(values.begin(), values.end()); }, kept->second);
+    impl_->retained.erase(kept);
+    for (const DatasetSummary& d : impl_->summary.datasets)
+      if (d.path == path) out.shape.assign(d.shape.begin(), d.shape.end());
+    return out;
+  }
+  if (!has(path)) throw InputError(fmt::format("{}: dataset {} is missing", impl_->path.string(), path));
+  Handle ds(H5Dopen2(impl_->file.get(), path.c_str(), H5P_DEFAULT), H5Dclose);
+  for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
+  std::size_t count = 1;
+  for (std::size_t s : out.shape) count *= s;
+  out.data.resize(count);
+  if (count > 0)
+    impl_->check_read(path, detail::read_all_as_float(ds.get(), spec->dtype, out.data.data()), out.data.data(), count);
   return out;
 }
 

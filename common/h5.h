@@ -86,11 +86,12 @@ class Reader {
   /// demand (memory stays bounded). Throws InputError.
   Reader(const std::filesystem::path& file, FileKind kind);
   /// Opens `file` for a caller that reads only the datasets `used`: every dataset gets the
-  /// structural checks, but only those in `used` have their values read, checked and kept (the
-  /// compressed ones too), so nothing is read that the caller does not need — e.g. the
-  /// microscope reads /phantom, not the particles of a texture.h5. read<T>() of a dataset not in
-  /// `used` is a programming error (std::logic_error): its values were not checked. Throws
-  /// InputError.
+  /// structural checks, but only those in `used` have their values checked, so nothing is read
+  /// that the caller does not need — e.g. the microscope reads /phantom, not the particles of a
+  /// texture.h5. Uncompressed ones are read, checked and kept now; compressed ones (the images)
+  /// are checked by read<T>() / read_as_float() as they are decoded (the same checks and
+  /// messages), so an image is decoded once. read<T>() of a dataset not in `used` is a
+  /// programming error (std::logic_error): its values were not checked. Throws InputError.
   Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used);
   ~Reader();
   Reader(Reader&&) noexcept;
@@ -109,6 +110,10 @@ class Reader {
   /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>
   Array<T> read(const std::string& path) const;
+  /// Reads a numeric dataset converted to float as it is decoded, e.g. the uint32 counts of
+  /// /phantom for the microscope: no copy in the file's type is made. Integers above 2^24 round
+  /// to the nearest float. Checks and errors as read<T>().
+  Array<float> read_as_float(const std::string& path) const;
   /// A float64 vector attribute of a dataset.
   std::vector<double> attribute(const std::string& dataset, const std::string& name) const;
 

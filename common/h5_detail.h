@@ -132,12 +132,17 @@ constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
 /// as 0. Returns std::nullopt when the dataset is of another form (layout, rank, filters, a
 /// non-zero fill value, a non-native element type): the caller then reads it with H5Dread.
 /// Returns false on a chunk that cannot be read or decoded (a corrupt file).
-template <class T>
-std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, T* out);
+/// `Out` may differ from the file's type T: the values are converted as they are placed (no
+/// copy in the file's type is made).
+template <class T, class Out>
+std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out);
 /// Reads the whole of dataset `ds` into `out` (its native type T, row-major): images by
 /// read_shuffled_deflate_chunks, any other dataset by H5Dread. False on a read error.
 template <class T>
 bool read_all(hid_t ds, T* out);
+/// read_all() converted to float (file type `dtype`): images by the chunk decoder, which
+/// converts as it places the values, anything else by HDF5's own conversion.
+bool read_all_as_float(hid_t ds, Dtype dtype, float* out);
 
 /// A whole numeric dataset in its native type.
 using Buffer = std::variant<std::vector<double>, std::vector<float>, std::vector<std::int64_t>,

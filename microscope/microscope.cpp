@@ -27,9 +27,10 @@ std::array<double, 3> attribute3(const h5::Reader& r, const std::string& dataset
   return {v[0], v[1], v[2]};
 }
 
-/// The phantom I(x) = Q · count (Eq. 13) as floats on the texture grid.
+/// The phantom I(x) = Q · count (Eq. 13) as floats on the texture grid, decoded from the
+/// texture.h5 straight into floats (counts below 2^24 convert exactly).
 Volume read_phantom(const h5::Reader& texture) {
-  const auto counts = texture.read<std::uint32_t>("/phantom");
+  auto counts = texture.read_as_float("/phantom");
   Volume v;
   for (std::size_t a = 0; a < 3; ++a) v.shape[a] = static_cast<std::int64_t>(counts.dim(a));
   v.voxel_size_um = attribute3(texture, "/phantom", "voxel_size_um");
@@ -37,9 +38,9 @@ Volume read_phantom(const h5::Reader& texture) {
   for (double d : v.voxel_size_um)
     if (!(d > 0.0)) throw InputError(fmt::format("texture.h5: /phantom voxel_size_um must be positive, got {}", d));
   const double q = texture.attribute("/phantom", "quantization").at(0);
-  v.data.assign(counts.data.begin(), counts.data.end());  // converted as it is copied: no zero-fill first
+  v.data = std::move(counts.data);
   if (q != 1.0)
-    for (float& x : v.data) x = static_cast<float>(q * x);  // counts below 2^24 convert exactly
+    for (float& x : v.data) x = static_cast<float>(q * x);
   return v;
 }
 

@@ -802,6 +802,15 @@ TEST(H5Writer, ImageIsCompressedAndReadsBack) {
   ASSERT_EQ(r.summary().datasets.size(), 1u);
   EXPECT_EQ(*r.summary().datasets[0].min, 0.0);
   EXPECT_EQ(*r.summary().datasets[0].max, static_cast<double>(*std::max_element(image.begin(), image.end())));
+  // Its chunks are mostly non-zero, so libdeflate compressed them: HDF5's own filter pipeline
+  // (zlib), as h5py and Fiji use it, reads the same values.
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
+  std::vector<std::uint16_t> by_hdf5(image.size());
+  EXPECT_GE(H5Dread(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, by_hdf5.data()), 0);
+  EXPECT_EQ(by_hdf5, image);
+  H5Dclose(ds);
+  H5Fclose(f);
 }
 
 TEST(Validate, SolverAttributeOfTheWrongType) {
@@ -1202,13 +1211,20 @@ TEST(H5Reader, ChunksWrittenByHdf5sOwnShuffleAndDeflateDecodeToTheSameValuesAsH5
   const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   const hid_t ds = H5Dopen2(f, "/d", H5P_DEFAULT);
   std::vector<std::uint16_t> decoded(values.size(), 7);
-  const std::optional<bool> ok = h5::detail::read_shuffled_deflate_chunks(ds, decoded.data());
+  const std::optional<bool> ok = h5::detail::read_shuffled_deflate_chunks<std::uint16_t, std::uint16_t>(ds, decoded.data());
   ASSERT_TRUE(ok.has_value());
   EXPECT_TRUE(*ok);
   EXPECT_EQ(decoded, values);
-  // A wrong element type is not decoded here (H5Dread converts it).
+  // Decoded straight into floats, by the decoder and by read_all_as_float, which an image reader uses.
+  const std::vector<float> expected(values.begin(), values.end());
+  std::vector<float> as_float(values.size(), 7.0f), via_read_all(values.size(), 7.0f);
+  EXPECT_EQ((h5::detail::read_shuffled_deflate_chunks<std::uint16_t, float>(ds, as_float.data())), std::optional<bool>(true));
+  EXPECT_EQ(as_float, expected);
+  EXPECT_TRUE(h5::detail::read_all_as_float(ds, Dtype::uint16, via_read_all.data()));
+  EXPECT_EQ(via_read_all, expected);
+  // A wrong file type is not decoded here (H5Dread converts it).
   std::vector<std::uint32_t> wide(values.size());
-  EXPECT_FALSE(h5::detail::read_shuffled_deflate_chunks(ds, wide.data()).has_value());
+  EXPECT_FALSE((h5::detail::read_shuffled_deflate_chunks<std::uint32_t, std::uint32_t>(ds, wide.data()).has_value()));
   H5Dclose(ds);
   H5Fclose(f);
 }
@@ -1222,7 +1238,7 @@ TEST(H5Reader, OtherPipelinesAndNonZeroFillValuesAreLeftToH5DreadAndACorruptChun
     const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
     const hid_t ds = H5Dopen2(f, "/d", H5P_DEFAULT);
     std::vector<std::uint16_t> out(values.size());
-    const std::optional<bool> r = h5::detail::read_shuffled_deflate_chunks(ds, out.data());
+    const std::optional<bool> r = h5::detail::read_shuffled_deflate_chunks<std::uint16_t, std::uint16_t>(ds, out.data());
     H5Dclose(ds);
     H5Fclose(f);
     return r;
