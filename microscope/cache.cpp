@@ -96,7 +96,7 @@ Psf cached_psf(const Optics& optics, const std::array<double, 3>& voxel_size_um,
 
 std::string kernel_key(const Psf& psf, const std::array<std::int64_t, 3>& padded, int threads, const std::string& plan) {
   Sha256 h;
-  h.update(fmt::format("kernel v1 | {} | psf {} {} {} voxel {:.17g} {:.17g} {:.17g} | grid {} {} {} | threads {} | plan {} |",
+  h.update(fmt::format("kernel v2 [column][kz] | {} | psf {} {} {} voxel {:.17g} {:.17g} {:.17g} | grid {} {} {} | threads {} | plan {} |",
                        executable_identity(), psf.shape[0], psf.shape[1], psf.shape[2], psf.voxel_size_um[0],
                        psf.voxel_size_um[1], psf.voxel_size_um[2], padded[0], padded[1], padded[2], threads, plan));
   h.update(reinterpret_cast<const char*>(psf.data.data()), psf.data.size() * sizeof(float));

@@ -45,11 +45,12 @@ AxisWeights axis_weights(std::int64_t n_in, double d_in, double o_in, std::int64
 /// plans are made once and reused for every volume; with a cache folder the PSF spectrum is read
 /// from it when an earlier invocation left it there (microscope/cache.h) and saved to it
 /// otherwise. Planning: a measured plan from the wisdom file (cache folder/fftw3f.wisdom) if it
-/// holds one for this size; otherwise, with `measure`, FFTW_MEASURE — ~6 s for the
-/// overexpressing preset's 125 × 250 × 300 grid of an earlier version here, for transforms ~12% faster — saved to the
-/// wisdom file for later steps and runs; otherwise FFTW_ESTIMATE (no planning time). Estimated
-/// plans give bit-identical results for any thread count (checked for 1 and 2 threads); measured
-/// plans are chosen by timing, so a rerun elsewhere may differ in the last bits.
+/// holds one for this size; otherwise, with `measure`, FFTW_MEASURE — ~0.7 s on the
+/// overexpressing preset's 96 × 224 × 320 grid, for a blur ~20 % faster (0.030 against
+/// 0.036–0.040 s) — saved to the wisdom file for later steps and runs; otherwise FFTW_ESTIMATE
+/// (no planning time). The result does not depend on the thread count (each plan is
+/// single-threaded; test Convolution.TheResultDoesNotDependOnTheThreadCount); measured plans are
+/// chosen by timing, so a rerun elsewhere may differ in the last bits.
 ///
 /// How the 3D transform is done: 2D transforms of the z-planes (each by one worker, the grid's
 /// planes beyond the box being zero are not transformed), then along z on blocks of 16 spectrum
