@@ -274,28 +274,37 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
 /// chunk: the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is
 /// faster for the chunk's content) on default_threads() threads, exactly as HDF5's own filters
 /// would (so readers decode them with the standard pipeline), and all-zero chunks are skipped.
-/// False on a write error.
+/// The range of the values written (computed chunk by chunk as they are copied), or nullopt on a
+/// write error.
 template <class T>
-bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
+std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
   const std::int64_t total = grid.count();
   const std::size_t elements = grid.elements();
   // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
   constexpr std::int64_t kBatch = 256;
   std::vector<std::vector<Bytef>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
+  std::vector<detail::ValueRange> ranges(compressed.size());
+  detail::ValueRange range;
   std::atomic<bool> failed{false};
   for (std::int64_t first = 0; first < total; first += kBatch) {
     const std::int64_t count = std::min(kBatch, total - first);
     parallel_for(count, default_threads(), [&](std::int64_t k) {
       std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
-      // The chunk at full size, zero beyond the dataset's extent.
-      std::vector<T> values(elements, T{});
+      // The chunk at full size, zero beyond the dataset's extent; the scratch is kept per thread
+      // (a fresh 128 KiB buffer per chunk was a fresh mapping from malloc each time).
+      thread_local std::vector<T> values;
+      thread_local std::vector<Bytef> shuffled;
+      values.assign(elements, T{});
+      detail::ValueRange chunk_range;
       std::size_t non_zero = 0;
       grid.for_each_row(grid.origin(first + k), [&](hsize_t from, hsize_t to, hsize_t width) {
         for (hsize_t x = 0; x < width; ++x) non_zero += (values[to + x] = data[from + x]) != T{};
+        detail::merge(chunk_range, detail::value_range(data + from, width));
       });
+      ranges[static_cast<std::size_t>(k)] = chunk_range;
       if (non_zero == 0) return;  // left unallocated: read back as the fill value 0
-      std::vector<Bytef> shuffled(elements * sizeof(T));
+      shuffled.resize(elements * sizeof(T));
       shuffle(reinterpret_cast<const Bytef*>(values.data()), elements, sizeof(T), shuffled.data());
       if (2 * non_zero > elements) {
         // Mostly signal (the camera's image, all noise and offset): libdeflate's level 1, which on
@@ -325,15 +334,16 @@ bool write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
       out.resize(stream.total_out);
       deflateEnd(&stream);
     });
-    if (failed) return false;
+    if (failed) return std::nullopt;
     for (std::int64_t k = 0; k < count; ++k) {
+      detail::merge(range, ranges[static_cast<std::size_t>(k)]);
       const std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       if (out.empty()) continue;
       const std::array<hsize_t, 3> offset = grid.origin(first + k);
-      if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset.data(), out.size(), out.data()) < 0) return false;
+      if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset.data(), out.size(), out.data()) < 0) return std::nullopt;
     }
   }
-  return true;
+  return range;
 }
 
 }  // namespace
@@ -391,7 +401,9 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
       grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t, hsize_t width) { std::fill_n(out + to, width, Out{}); });
       return;
     }
-    std::vector<unsigned char> shuffled(bytes), values(bytes);
+    thread_local std::vector<unsigned char> shuffled, values;  // per thread, not per chunk
+    shuffled.resize(bytes);
+    values.resize(bytes);
     if (r.mask & 2u) {  // deflate skipped
       if (r.data.size() != bytes) return void(corrupt = true);
       std::memcpy(shuffled.data(), r.data.data(), bytes);
@@ -545,13 +557,16 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   Handle ds(H5Dcreate2(impl_->file.get(), path.c_str(), type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
             H5Dclose);
   if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
+  // The file holds exactly these values (memory and file type are the same native type): their
+  // range is what commit() checks.
   if (chunked) {
-    if (!write_compressed_chunks(ds.get(), data.data(), ChunkGrid({dims[0], dims[1], dims[2]}, chunk)))
-      impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
-  } else if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0) {
-    impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+    const auto range = write_compressed_chunks(ds.get(), data.data(), ChunkGrid({dims[0], dims[1], dims[2]}, chunk));
+    if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+    impl_->ranges[path] = *range;
+    return;
   }
-  // The file holds exactly these values (memory and file type are the same native type).
+  if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
+    impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
   impl_->ranges[path] = detail::value_range(data.data(), data.size());
 }
 
