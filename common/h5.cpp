@@ -16,6 +16,7 @@
 #include <stdexcept>
 
 #include "common/atomic_file.h"
+#include "common/deflate_rle.h"
 #include "common/error.h"
 #include "common/h5_detail.h"
 #include "common/parallel.h"
@@ -319,10 +320,21 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
         out.resize(size);
         return;
       }
-      // Mostly background (phantoms and labels): zlib's run-length strategy (matches at distance 1
-      // only). On the texture.h5 of an overexpressing frame the phantom's chunks came out 30 %
-      // smaller (0.36 against 0.52 MB) and 5-10 % faster than with the default strategy, and
-      // faster than libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
+      // Mostly background. Where the shuffled bytes are nearly all runs (label images: one label
+      // along a row, zero high bytes), deflate_rle_fixed (common/deflate_rle.h): on an
+      // overexpressing frame's /labels 4 ms against zlib's 47 ms (one thread, its 126 non-zero
+      // chunks) for 0.09 against 0.04 MB. Where there is content between the runs (the
+      // phantom's counts), its fixed codes would make the file 3x larger (1.14 against 0.36 MB),
+      // so zlib's run-length strategy (matches at distance 1 only): 30 % smaller than zlib's
+      // default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than libdeflate
+      // at any level (61 ms against 83-112 ms, one thread, all chunks).
+      std::size_t changes = 0;  // positions where the byte differs from the one before
+      for (std::size_t i = 1; i < shuffled.size(); ++i) changes += shuffled[i] != shuffled[i - 1];
+      if (64 * changes <= shuffled.size()) {
+        out.resize(deflate_rle_fixed_bound(shuffled.size()));
+        out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
+        return;
+      }
       z_stream stream{};
       if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return void(failed = true);
       out.resize(deflateBound(&stream, static_cast<uLong>(shuffled.size())));

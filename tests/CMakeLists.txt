@@ -26,6 +26,9 @@ filogen_add_tests(supervisor filogen_supervisor unit)
 # test_export also drives the `filogen` command line (a refused export; the real pipeline in *Slow).
 target_compile_definitions(test_export PRIVATE FILOGEN_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 add_dependencies(test_export filogen filogen-geometry filogen-deformation filogen-texture filogen-microscope)
+# test_deflate_rle decodes its streams with zlib and libdeflate, independently of the encoder.
+target_link_libraries(test_deflate_rle PRIVATE ZLIB::ZLIB ${LIBDEFLATE_LIBRARY})
+target_include_directories(test_deflate_rle SYSTEM PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
 # test_previews reads the PNGs back with libpng.
 target_link_libraries(test_previews PRIVATE PNG::PNG)
 
