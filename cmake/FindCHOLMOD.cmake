@@ -6,6 +6,10 @@
 # relocations cost filogen-deformation ~20 ms of start-up per process (measured with
 # `--version`, perf stat: 37 -> 17 ms), once per frame. METIS has only a shared library in Debian; the
 # OpenBLAS objects CHOLMOD uses need OpenMP but not libgfortran.
+# OpenBLAS is its single-threaded build (libopenblas-serial-dev): the threaded one starts its
+# server threads when the program loads, before any call can set their number to one, and they
+# spun in sched_yield for the whole of a deformation step (a 0.2 s process: 40 % of its CPU time,
+# competing with the module's own threads); the matrices here are too small to gain from them.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
 find_library(CHOLMOD_LIBRARY NAMES libcholmod.a cholmod)
 find_library(SUITESPARSE_CONFIG_LIBRARY NAMES libsuitesparseconfig.a suitesparseconfig)
@@ -16,7 +20,8 @@ if(CHOLMOD_LIBRARY MATCHES "\\.a$")
     list(APPEND _cholmod_deps "${CHOLMOD_${_dep}_LIBRARY}")
   endforeach()
   find_library(CHOLMOD_metis_LIBRARY NAMES metis libmetis.so.5 REQUIRED)
-  find_library(CHOLMOD_blas_LIBRARY NAMES libopenblas.a openblas PATH_SUFFIXES openblas-pthread REQUIRED)
+  find_library(CHOLMOD_blas_LIBRARY NAMES libopenblas.a openblas PATH_SUFFIXES openblas-serial NO_DEFAULT_PATH
+    PATHS /usr/lib/x86_64-linux-gnu /usr/lib/aarch64-linux-gnu /usr/lib REQUIRED)
   find_package(Threads REQUIRED)
   list(APPEND _cholmod_deps "${CHOLMOD_metis_LIBRARY}" "${CHOLMOD_blas_LIBRARY}" gomp Threads::Threads m)
 endif()

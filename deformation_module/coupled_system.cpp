@@ -11,6 +11,7 @@
 #include "common/error.h"
 #include "common/sha256.h"
 #include "common/log.h"
+#include "common/parallel.h"
 #include "deformation_module/loads.h"
 #include "deformation_module/rotation.h"
 #include "deformation_module/sparse_cholesky.h"
@@ -110,6 +111,9 @@ struct CoupledSystem::Impl {
   int analyses = 0, factorizations = 0;
   std::vector<SparseCholesky> tree_solvers;
   std::vector<Eigen::VectorXd> tree_mass, tree_drag;
+  /// The filopodia's free motions and compliance columns are computed on this many threads (each
+  /// filopodium alone, so the results do not depend on it).
+  int threads = default_threads();
 
   Impl(const TetBody& b) : body(b) {}
 };
@@ -311,7 +315,9 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
   const std::size_t m = s.filopodia.size();
   std::vector<Eigen::VectorXd> dq(m);
-  for (std::size_t k = 0; k < m; ++k) {
+  // Each filopodium is a system of its own (its own factorization): on all threads.
+  parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
+    const auto k = static_cast<std::size_t>(i);
     FilopodiumBody& f = s.filopodia[k];
     LinearizedObject t;
     t.mass = s.tree_mass[k];
@@ -323,7 +329,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     implicit_euler_system(t, f.velocity, h, s.settings.damping, &At, bt);
     s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
     dq[k] = s.tree_solvers[k].solve(bt);
-  }
+  });
 
   lap(s.times.trees);
   CouplingReport report;
@@ -370,9 +376,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
                 Rg.transpose() * Hc[k].block<3, 3>(3 * half, 3 * i).transpose() * Rg;
       }
       factor.C = factor.solver.solve(factor.HcT);  // A_ref⁻¹ H_cᵀ
-      // Once per compliance update, not per step: a dense 6m × 3n × 6m product (28 M flops for
-      // 14 filopodia on the 4k-DoF body) was most of the coupling time.
-      factor.Wc = factor.HcT.transpose() * factor.C;
+      // Once per compliance update, not per step, and with H_cᵀ sparse (12 non-zero rows per
+      // column): as a dense 6m × 3n × 6m product (28 M flops for 14 filopodia on the 4k-DoF body)
+      // it was most of the coupling time.
+      const Eigen::SparseMatrix<double> HcT_sparse = factor.HcT.sparseView();
+      factor.Wc = HcT_sparse.transpose() * factor.C;
       factor.has_compliance = true;
       factor.base_rotation = base_rotation;
       ++s.times.compliance_updates;
@@ -382,13 +390,14 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     for (Eigen::Index i = 0; i < W.rows(); i += 3)
       for (Eigen::Index j = 0; j < W.cols(); j += 3) W.block<3, 3>(i, j) = Rg * W.block<3, 3>(i, j) * Rg.transpose();
     std::vector<Eigen::MatrixXd> Cf(m);
-    for (std::size_t k = 0; k < m; ++k) {
+    parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
+      const auto k = static_cast<std::size_t>(i);
       Eigen::MatrixXd HfT = Eigen::MatrixXd::Zero(s.filopodia[k].tree.dof(), 6);
-      const int b0 = s.filopodia[k].base_node();
-      HfT.middleRows<6>(6 * b0).setIdentity();
+      HfT.middleRows<6>(6 * s.filopodia[k].base_node()).setIdentity();
       Cf[k] = s.tree_solvers[k].solve(HfT);
-      W.block<6, 6>(6 * k, 6 * k) += h * h * Cf[k].middleRows<6>(6 * b0);
-    }
+    });
+    for (std::size_t k = 0; k < m; ++k)
+      W.block<6, 6>(6 * k, 6 * k) += h * h * Cf[k].middleRows<6>(6 * s.filopodia[k].base_node());
     // ---- Gauss–Seidel on W λ = δ_free (block 6×6 per base) ------------------------------------
     std::vector<Eigen::LDLT<Eigen::Matrix<double, 6, 6>>> diag(m);
     for (std::size_t k = 0; k < m; ++k) diag[k].compute(W.block<6, 6>(6 * k, 6 * k));

@@ -9,10 +9,12 @@
 #include "common/atomic_file.h"
 #include "common/error.h"
 
-// CHOLMOD's BLAS (OpenBLAS) and OpenMP threads are set to one: on the matrices here (a few
-// thousand DoF, many solves per factorization) their spinning threads cost 3× more wall time on a
-// 2-core machine than they save (measured on the overexpressing preset's step). Weak symbols, so
-// any BLAS / OpenMP runtime works.
+// CHOLMOD's BLAS and OpenMP threads are set to one: on the matrices here (a few thousand DoF,
+// many solves per factorization) their spinning threads cost 3× more wall time on a 2-core
+// machine than they save (measured on the overexpressing preset's step). The build links
+// OpenBLAS's single-threaded library (cmake/FindCHOLMOD.cmake), which starts no threads; with a
+// threaded one, these calls come too late to stop its server threads, which start when the
+// program loads. Weak symbols, so any BLAS / OpenMP runtime works.
 extern "C" void openblas_set_num_threads(int) __attribute__((weak));
 extern "C" void omp_set_num_threads(int) __attribute__((weak));
 

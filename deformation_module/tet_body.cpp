@@ -14,6 +14,7 @@
 #include <string>
 
 #include "common/error.h"
+#include "common/parallel.h"
 
 namespace filogen::deformation {
 
@@ -106,6 +107,7 @@ struct TetBody::Impl {
   BodyMaterial material;
   double mu = 0, lambda = 0, kappa = 0;
   bool nodal = false;
+  int threads = default_threads();  ///< decompose_all's threads
 
   std::vector<Matrix3d> dm_inv;                 // D_m⁻¹ per tet
   std::vector<double> rest_volume;              // V_τ
@@ -143,13 +145,18 @@ struct TetBody::Impl {
   }
 
   /// F_τ and its polar decomposition for every tet.
+  /// On all threads, in blocks of tets (each tet's result depends on it alone).
   void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol) const {
     Fs.resize(tets.size());
     pol.resize(tets.size());
-    for (std::int32_t t = 0; t < m(); ++t) {
-      Fs[t] = deformation_gradient(x, t);
-      pol[t] = polar_decomposition(Fs[t]);
-    }
+    constexpr std::int32_t kBlock = 1024;
+    parallel_for((m() + kBlock - 1) / kBlock, threads, [&](std::int64_t b) {
+      const auto first = static_cast<std::int32_t>(b * kBlock);
+      for (std::int32_t t = first; t < std::min(m(), first + kBlock); ++t) {
+        Fs[t] = deformation_gradient(x, t);
+        pol[t] = polar_decomposition(Fs[t]);
+      }
+    });
   }
 
   /// θ̄_n from θ_τ.

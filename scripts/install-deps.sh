@@ -10,6 +10,7 @@ packages=(
   libeigen3-dev            # dense/sparse linear algebra
   libsuitesparse-dev       # CHOLMOD sparse Cholesky / LDL^T
   libopenblas-dev          # optimized BLAS for CHOLMOD's supernodal factorization (~6x)
+  libopenblas-serial-dev   # ... its single-threaded build, the one linked (cmake/FindCHOLMOD.cmake)
   libfftw3-dev             # FFTW3 incl. single precision and threads
   libhdf5-dev              # HDF5 C library (serial)
   libcgal-dev libgmp-dev libmpfr-dev libboost-dev   # CGAL Mesh_3, AABB trees
