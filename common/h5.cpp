@@ -18,6 +18,7 @@
 #include "common/atomic_file.h"
 #include "common/deflate_rle.h"
 #include "common/error.h"
+#include "common/huge_pages.h"
 #include "common/h5_detail.h"
 #include "common/parallel.h"
 #include "common/text.h"
@@ -776,6 +777,8 @@ Array<float> Reader::read_as_float(const std::string& path) const {
   for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
   std::size_t count = 1;
   for (std::size_t s : out.shape) count *= s;
+  out.data.reserve(count);
+  touch_pages_in_parallel(out.data.data(), count * sizeof(float));  // a fresh 35 MB for a phantom
   out.data.resize(count);
   if (count > 0)
     impl_->check_read(path, detail::read_all_as_float(ds.get(), spec->dtype, out.data.data()), out.data.data(), count);

@@ -7,6 +7,8 @@
 #include <cstring>
 #include <string>
 
+#include "common/parallel.h"
+
 namespace filogen {
 
 void enable_huge_pages(char** argv) {
@@ -19,6 +21,17 @@ void enable_huge_pages(char** argv) {
   ::execv("/proc/self/exe", argv);
   // Not re-executed (no /proc, say): carry on with normal pages; the variable stays set so a
   // child process gets huge pages.
+}
+
+void touch_pages_in_parallel(void* data, std::size_t bytes) {
+  constexpr std::size_t kMin = std::size_t{4} << 20, kSpan = std::size_t{2} << 20;  // a huge page per item
+  if (bytes < kMin) return;
+  const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+  auto* p = static_cast<unsigned char*>(data);
+  parallel_for(static_cast<std::int64_t>((bytes + kSpan - 1) / kSpan), default_threads(), [p, page, bytes](std::int64_t s) {
+    const std::size_t begin = static_cast<std::size_t>(s) * kSpan, end = std::min(bytes, begin + kSpan);
+    for (std::size_t i = begin; i < end; i += page) p[i] = 0;
+  });
 }
 
 }  // namespace filogen

@@ -14,10 +14,19 @@
 // kernel's THP mode is "never", or glibc is older, the tunable is ignored and nothing changes; if
 // the re-execution fails the program simply continues with normal pages.
 #pragma once
+#include <cstddef>
 
 namespace filogen {
 
 /// Call first thing in main(); returns only in the process that should run (see above).
 void enable_huge_pages(char** argv);
+
+/// Touches every page of the `bytes` at `data` once, on default_threads() threads, so that the
+/// page faults of fresh memory (the kernel zeroing it) are taken in parallel rather than by the
+/// one thread that fills it next. `data` is storage a vector has reserved (implicit-lifetime
+/// bytes, written as zeros). Below 4 MB nothing is done. On the overexpressing preset the texture
+/// module's labels and phantom (56 MB, fresh every step) took 33–51 ms to make with the faults on
+/// one thread, 19–23 ms with them on two.
+void touch_pages_in_parallel(void* data, std::size_t bytes);
 
 }  // namespace filogen

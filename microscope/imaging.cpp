@@ -14,6 +14,7 @@
 #include "microscope/cache.h"
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/huge_pages.h"
 #include "common/log.h"
 #include "common/parallel.h"
 
@@ -152,7 +153,10 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   P.spectrum = fftwf_alloc_complex(static_cast<std::size_t>(pz * P.stride));
   if (!P.spectrum)
     throw Error(ExitCode::internal, fmt::format("out of memory for an FFT grid of {} × {} × {}", pz, py, px));
-  for (std::int64_t z = 0; z < pz; ++z)  // the padding columns, never written by the plane transforms
+  // The padding columns, never written by the plane transforms, are zeroed after the pages are
+  // first touched on all threads (a fresh 28 MB on the overexpressing grid).
+  touch_pages_in_parallel(P.spectrum, static_cast<std::size_t>(pz * P.stride) * sizeof(fftwf_complex));
+  for (std::int64_t z = 0; z < pz; ++z)
     std::fill_n(&P.spectrum[z * P.stride + P.columns][0], 2 * (P.stride - P.columns), 0.0f);
   {
     std::lock_guard<std::mutex> lock(fftw_planner_mutex());
