@@ -752,6 +752,8 @@ Array<T> Reader::read(const std::string& path) const {
   for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
   std::size_t count = 1;
   for (std::size_t s : out.shape) count *= s;
+  out.data.reserve(count);
+  touch_pages_in_parallel(out.data.data(), count * sizeof(T));
   out.data.resize(count);
   if (count > 0) impl_->check_read(path, detail::read_all(ds.get(), out.data.data()), out.data.data(), count);
   return out;

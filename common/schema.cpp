@@ -9,6 +9,7 @@
 #include <toml++/toml.h>
 
 #include "common/error.h"
+#include "common/huge_pages.h"
 #include "common/h5_detail.h"
 #include "common/text.h"
 
@@ -271,7 +272,10 @@ class Validator {
       if (count == 0) return true;
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
       if (keep || dims.empty()) {
-        std::vector<T> all(count);
+        std::vector<T> all;
+        all.reserve(count);
+        touch_pages_in_parallel(all.data(), count * sizeof(T));  // e.g. 32 MB of particle carriers
+        all.resize(count);
         if (!h5::detail::read_all(ds, all.data())) return false;
         r = h5::detail::value_range(all.data(), all.size());
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);

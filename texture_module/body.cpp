@@ -111,6 +111,10 @@ void advect_body_particles(BodyParticles& particles, const TetMesh& next, int th
     stats.inverted_tetrahedra += inverted[t];
   }
   const auto n = static_cast<std::int64_t>(particles.size());
+  if (particles.position.capacity() < static_cast<std::size_t>(3 * n)) {  // fresh: faults on all threads
+    particles.position.reserve(static_cast<std::size_t>(3 * n));
+    touch_pages_in_parallel(particles.position.data(), static_cast<std::size_t>(3 * n) * sizeof(float));
+  }
   particles.position.resize(static_cast<std::size_t>(3 * n));
   constexpr std::int64_t kBlock = 65536;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
