@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "common/error.h"
 #include "common/sha256.h"
@@ -94,6 +96,22 @@ TEST(Sha256, DigestIsLowercaseHexOf64Characters) {
   const std::string d = sha256_hex("filogen");
   ASSERT_EQ(d.size(), 64u);
   for (char c : d) EXPECT_TRUE((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f')) << d;
+}
+
+TEST(Sha256, TheShaExtensionsGiveThePortableCompressionFunction) {
+  // The digests above run on the SHA extensions where the CPU has them; this compares the two
+  // compression functions directly on random blocks (skipped where there are no extensions).
+  std::vector<std::uint8_t> data(64 * 37);
+  std::uint64_t x = 0x9e3779b97f4a7c15ull;
+  for (auto& b : data) b = static_cast<std::uint8_t>((x = x * 6364136223846793005ull + 1442695040888963407ull) >> 56);
+  for (std::size_t blocks : {std::size_t{1}, std::size_t{2}, std::size_t{37}}) {
+    std::uint32_t portable[8] = {1, 2, 3, 4, 5, 6, 7, 0xffffffffu}, accelerated[8];
+    std::copy(portable, portable + 8, accelerated);
+    filogen::detail::sha256_blocks_portable(portable, data.data(), blocks);
+    if (!filogen::detail::sha256_blocks_sha_extensions(accelerated, data.data(), blocks))
+      GTEST_SKIP() << "this CPU has no SHA extensions";
+    EXPECT_TRUE(std::equal(portable, portable + 8, accelerated)) << blocks << " blocks";
+  }
 }
 
 TEST(Sha256File, EqualsHashOfContent) {
