@@ -362,8 +362,14 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
 }  // namespace
 
 namespace detail {
-template <class T, class Out>
-std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
+namespace {
+/// Decodes every chunk of `ds` (3-D, chunked, exactly shuffle then deflate, fill value 0, file
+/// type T) on default_threads() threads and hands each to visit(grid, chunk, values): the
+/// chunk's index and its values at full chunk size (row-major), or nullptr for an unallocated
+/// chunk (all the fill value 0). nullopt when the dataset is of another form; false when a chunk
+/// cannot be read or decoded (a corrupt file).
+template <class T, class Visit>
+std::optional<bool> for_each_decoded_chunk(hid_t ds, Visit&& visit) {
   Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
   Handle type(H5Dget_type(ds), H5Tclose);
   if (!dcpl.valid() || !type.valid() || H5Pget_layout(dcpl.get()) != H5D_CHUNKED ||
@@ -406,14 +412,10 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
     r.data.resize(size);
     if (H5Dread_chunk(ds, H5P_DEFAULT, origin.data(), &r.mask, r.data.data()) < 0) return false;
   }
-  // Every value of `out` is written once: decoded chunks and the zeros of unallocated ones.
   std::atomic<bool> corrupt{false};
   parallel_for(grid.count(), default_threads(), [&](std::int64_t c) {
     const Raw& r = raw[static_cast<std::size_t>(c)];
-    if (r.data.empty()) {
-      grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t, hsize_t width) { std::fill_n(out + to, width, Out{}); });
-      return;
-    }
+    if (r.data.empty()) return visit(grid, c, static_cast<const T*>(nullptr));
     thread_local std::vector<unsigned char> shuffled, values;  // per thread, not per chunk
     shuffled.resize(bytes);
     values.resize(bytes);
@@ -430,13 +432,40 @@ std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
     }
     if (r.mask & 1u) values.swap(shuffled);  // shuffle skipped
     else unshuffle(shuffled.data(), elements, sizeof(T), values.data());
-    const T* chunk_values = reinterpret_cast<const T*>(values.data());
-    grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t from, hsize_t width) {
-      if constexpr (std::is_same_v<T, Out>) std::memcpy(out + to, chunk_values + from, width * sizeof(T));
-      else std::copy_n(chunk_values + from, width, out + to);  // converted as it is placed
-    });
+    visit(grid, c, reinterpret_cast<const T*>(values.data()));
   });
   return !corrupt;
+}
+}  // namespace
+
+template <class T, class Out>
+std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out) {
+  // Every value of `out` is written once: decoded chunks and the zeros of unallocated ones.
+  return for_each_decoded_chunk<T>(ds, [out](const ChunkGrid& grid, std::int64_t c, const T* values) {
+    grid.for_each_row(grid.origin(c), [&](hsize_t to, hsize_t from, hsize_t width) {
+      if (!values) std::fill_n(out + to, width, Out{});
+      else if constexpr (std::is_same_v<T, Out>) std::memcpy(out + to, values + from, width * sizeof(T));
+      else std::copy_n(values + from, width, out + to);  // converted as it is placed
+    });
+  });
+}
+
+template <class T>
+std::optional<bool> range_of_shuffled_deflate_chunks(hid_t ds, ValueRange& range) {
+  std::mutex merging;
+  return for_each_decoded_chunk<T>(ds, [&](const ChunkGrid& grid, std::int64_t c, const T* values) {
+    ValueRange chunk_range;
+    if (!values) {
+      const T zero{};
+      chunk_range = value_range(&zero, 1);
+    } else {
+      grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
+        merge(chunk_range, value_range(values + from, width));
+      });
+    }
+    const std::lock_guard<std::mutex> lock(merging);
+    merge(range, chunk_range);
+  });
 }
 
 template <class T>
@@ -460,6 +489,7 @@ bool read_all_as_float(hid_t ds, Dtype dtype, float* out) {
 
 #define FILOGEN_READ_ALL(T)                                                     \
   template std::optional<bool> read_shuffled_deflate_chunks<T, T>(hid_t, T*);  \
+  template std::optional<bool> range_of_shuffled_deflate_chunks<T>(hid_t, ValueRange&); \
   template bool read_all(hid_t, T*);
 FILOGEN_READ_ALL(double)
 FILOGEN_READ_ALL(float)
@@ -469,6 +499,9 @@ FILOGEN_READ_ALL(std::uint32_t)
 FILOGEN_READ_ALL(std::uint16_t)
 FILOGEN_READ_ALL(std::uint8_t)
 #undef FILOGEN_READ_ALL
+template std::optional<bool> read_shuffled_deflate_chunks<std::uint32_t, float>(hid_t, float*);
+template std::optional<bool> read_shuffled_deflate_chunks<std::uint16_t, float>(hid_t, float*);
+template std::optional<bool> read_shuffled_deflate_chunks<std::uint8_t, float>(hid_t, float*);
 }  // namespace detail
 
 namespace {

@@ -281,9 +281,11 @@ class Validator {
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
         return true;
       }
+      // The images: their chunks decoded on all threads (libdeflate) and dropped one by one.
+      if (const std::optional<bool> scanned = h5::detail::range_of_shuffled_deflate_chunks<T>(ds, r)) return *scanned;
       const hsize_t row = count / dims[0];
-      // About 4 MiB per block, a whole number of the images' chunks along z so that no chunk is
-      // decompressed twice.
+      // Any other layout: about 4 MiB per block, a whole number of the images' chunks along z so
+      // that no chunk is decompressed twice.
       constexpr hsize_t slices = h5::detail::kImageChunk[0];
       hsize_t rows_per_block = std::max<hsize_t>(1, ((hsize_t(4) << 20) / sizeof(T)) / row);
       if (rows_per_block > slices) rows_per_block -= rows_per_block % slices;
