@@ -100,7 +100,10 @@ void run_step(const ModuleInvocation& inv) {
   parallel_for(static_cast<std::int64_t>(scene.filopodia.size()), default_threads(), [&](std::int64_t i) {
     Filopodium& fp = scene.filopodia[static_cast<std::size_t>(i)];
     Rng rng(seed, "geometry", static_cast<std::uint64_t>(inv.step), static_cast<std::uint64_t>(fp.id));
-    advance_filopodium(fp, p, constants, method, rng, stats[static_cast<std::size_t>(i)], events[static_cast<std::size_t>(i)]);
+    // Counted in a local: neighbouring filopodia's entries of `stats` share a cache line.
+    GrowthStats local;
+    advance_filopodium(fp, p, constants, method, rng, local, events[static_cast<std::size_t>(i)]);
+    stats[static_cast<std::size_t>(i)] = local;
   });
   GrowthStats total;
   for (const auto& s : stats) {
