@@ -702,6 +702,35 @@ struct Reader::Impl {
   /// once, straight into the type the caller wants.
   std::set<std::string> checked_on_read;
 
+  /// read<T>() and read_as_float() after their type checks: the `used` check, then the copy
+  /// validation kept (handed over by from_kept), else the dataset decoded by decode(ds, out) into
+  /// a fresh array whose pages are first touched on all threads, and its values checked.
+  template <class Out, class FromKept, class Decode>
+  Array<Out> read_dataset(const std::string& dataset, FromKept&& from_kept, Decode&& decode) {
+    if (!used.empty() && !used.count(dataset))
+      throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", path.string(),
+                                         join({used.begin(), used.end()}, ", ")));
+    Array<Out> out;
+    if (const auto kept = retained.find(dataset); kept != retained.end()) {
+      out.data = from_kept(kept->second);
+      retained.erase(kept);
+      for (const DatasetSummary& d : summary.datasets)
+        if (d.path == dataset) out.shape.assign(d.shape.begin(), d.shape.end());
+      return out;
+    }
+    if (!detail::exists(file.get(), dataset))
+      throw InputError(fmt::format("{}: dataset {} is missing", path.string(), dataset));
+    Handle ds(H5Dopen2(file.get(), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+    for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
+    std::size_t count = 1;
+    for (std::size_t n : out.shape) count *= n;
+    out.data.reserve(count);
+    touch_pages_in_parallel(out.data.data(), count * sizeof(Out));  // e.g. a fresh 35 MB for a phantom
+    out.data.resize(count);
+    if (count > 0) check_read(dataset, decode(ds.get(), out.data.data()), out.data.data(), count);
+    return out;
+  }
+
   /// The checks validation would have made of `path`'s values, on the values read; `read` is the
   /// decoder's verdict.
   template <class T>
@@ -768,56 +797,21 @@ Array<T> Reader::read(const std::string& path) const {
   if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
-  if (!impl_->used.empty() && !impl_->used.count(path))
-    throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", impl_->path.string(),
-                                       join({impl_->used.begin(), impl_->used.end()}, ", ")));
-  if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
-    Array<T> out;
-    out.data = std::move(std::get<std::vector<T>>(kept->second));
-    impl_->retained.erase(kept);
-    for (const DatasetSummary& d : impl_->summary.datasets)
-      if (d.path == path) out.shape.assign(d.shape.begin(), d.shape.end());
-    return out;
-  }
-  if (!has(path)) throw InputError(fmt::format("{}: dataset {} is missing", impl_->path.string(), path));
-  Handle ds(H5Dopen2(impl_->file.get(), path.c_str(), H5P_DEFAULT), H5Dclose);
-  Array<T> out;
-  for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
-  std::size_t count = 1;
-  for (std::size_t s : out.shape) count *= s;
-  out.data.reserve(count);
-  touch_pages_in_parallel(out.data.data(), count * sizeof(T));
-  out.data.resize(count);
-  if (count > 0) impl_->check_read(path, detail::read_all(ds.get(), out.data.data()), out.data.data(), count);
-  return out;
+  return impl_->read_dataset<T>(
+      path, [](detail::Buffer& kept) { return std::move(std::get<std::vector<T>>(kept)); },
+      [](hid_t ds, T* out) { return detail::read_all(ds, out); });
 }
 
 Array<float> Reader::read_as_float(const std::string& path) const {
   const DatasetSpec* spec = schema(impl_->kind).find(path);
   if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
   if (spec->dtype == Dtype::string) throw std::logic_error(fmt::format("{} is a string dataset", path));
-  if (!impl_->used.empty() && !impl_->used.count(path))
-    throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", impl_->path.string(),
-                                       join({impl_->used.begin(), impl_->used.end()}, ", ")));
-  Array<float> out;
-  if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
-    std::visit([&](const auto& values) { out.data.assign(values.begin(), values.end()); }, kept->second);
-    impl_->retained.erase(kept);
-    for (const DatasetSummary& d : impl_->summary.datasets)
-      if (d.path == path) out.shape.assign(d.shape.begin(), d.shape.end());
-    return out;
-  }
-  if (!has(path)) throw InputError(fmt::format("{}: dataset {} is missing", impl_->path.string(), path));
-  Handle ds(H5Dopen2(impl_->file.get(), path.c_str(), H5P_DEFAULT), H5Dclose);
-  for (hsize_t d : detail::dims_of(ds.get())) out.shape.push_back(static_cast<std::size_t>(d));
-  std::size_t count = 1;
-  for (std::size_t s : out.shape) count *= s;
-  out.data.reserve(count);
-  touch_pages_in_parallel(out.data.data(), count * sizeof(float));  // a fresh 35 MB for a phantom
-  out.data.resize(count);
-  if (count > 0)
-    impl_->check_read(path, detail::read_all_as_float(ds.get(), spec->dtype, out.data.data()), out.data.data(), count);
-  return out;
+  return impl_->read_dataset<float>(
+      path,
+      [](detail::Buffer& kept) {
+        return std::visit([](const auto& values) { return std::vector<float>(values.begin(), values.end()); }, kept);
+      },
+      [dtype = spec->dtype](hid_t ds, float* out) { return detail::read_all_as_float(ds, dtype, out); });
 }
 
 template Array<double> Reader::read(const std::string&) const;
