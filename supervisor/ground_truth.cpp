@@ -12,6 +12,7 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/parallel.h"
 #include "common/h5.h"
 #include "common/log.h"
 #include "common/module_contract.h"
@@ -61,9 +62,10 @@ void cover_labels(const LabelGrid& in, LabelGrid& out) {
     cover[a] = axis_cover(in.origin_um[a], in.voxel_size_um[a], in.shape[a], out.origin_um[a], out.voxel_size_um[a],
                           out.shape[a]);
   out.data.assign(static_cast<std::size_t>(out.shape[0] * out.shape[1] * out.shape[2]), 0);
-  std::vector<std::pair<std::uint16_t, std::int64_t>> counts;  // branch label → covered input voxels
-  std::size_t o = 0;
-  for (std::int64_t z = 0; z < out.shape[0]; ++z)
+  // Output planes on all threads (each output voxel depends on its own input cells only).
+  parallel_for(out.shape[0], default_threads(), [&](std::int64_t z) {
+    std::vector<std::pair<std::uint16_t, std::int64_t>> counts;  // branch label → covered input voxels
+    auto o = static_cast<std::size_t>(z * out.shape[1] * out.shape[2]);
     for (std::int64_t y = 0; y < out.shape[1]; ++y)
       for (std::int64_t x = 0; x < out.shape[2]; ++x, ++o) {
         const auto zi = static_cast<std::size_t>(z), yi = static_cast<std::size_t>(y), xi = static_cast<std::size_t>(x);
@@ -95,6 +97,7 @@ void cover_labels(const LabelGrid& in, LabelGrid& out) {
           out.data[o] = kBodyLabel;
         }
       }
+  });
 }
 
 std::int64_t completed_frames(const fs::path& out) {
