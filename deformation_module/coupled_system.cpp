@@ -259,26 +259,48 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     into += std::chrono::duration<double>(now - mark).count();
     mark = now;
   };
-  body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
+  // Reusing the rest-state factor (per_run), the step needs K only through K·v and its
+  // diagonal, computed without assembling K (TetBody::internal_forces_and_stiffness_product);
+  // otherwise, or when the reuse turns out not to apply below, K is assembled.
+  Impl::BodyFactor& factor = s.factor;
+  const bool may_reuse_rest_factor =
+      s.settings.body_factorization == BodyFactorization::per_run && (!factor.factorized || factor.rest_state);
+  Eigen::VectorXd Kv, K_diagonal;
+  bool assembled = false;
+  auto assemble = [&] {
+    body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
+    add_handle_springs(handle, s.x, lo);
+    Kv = lo.K * s.v;
+    K_diagonal = lo.K.diagonal();
+    assembled = true;
+  };
+  if (may_reuse_rest_factor) {
+    body.internal_forces_and_stiffness_product(s.x, s.v, lo.g, Kv, K_diagonal);
+    for (std::size_t i = 0; i < handle.vertices.size(); ++i) {  // add_handle_springs' terms
+      const int vtx = handle.vertices[i];
+      lo.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (s.x.segment<3>(3 * vtx) - handle.targets[i]);
+      Kv.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * s.v.segment<3>(3 * vtx);
+      K_diagonal.segment<3>(3 * vtx).array() += handle.stiffness_pn_per_um;
+    }
+  } else {
+    assemble();
+  }
   lo.f = body_force;
-  add_handle_springs(handle, s.x, lo);
   Eigen::VectorXd b;
   // A factor made for another step h_f serves h as A(h) ≈ c A(h_f), c = (h r_K + h²)/(h_f r_K + h_f²),
   // when the mass and drag terms of A are negligible against the stiffness terms (a cell in
   // water: ≈ 1e-9 of them); otherwise, or without reuse, the matrix is factorized again.
-  Impl::BodyFactor& factor = s.factor;
   const double rK = s.settings.damping.stiffness_s, rM = s.settings.damping.mass_per_s;
   auto stiffness_weight = [&](double step) { return step * rK + step * step; };
   auto scalable = [&](double step) {
     double worst = 0.0;
     for (Eigen::Index i = 0; i < lo.mass.size(); ++i)
       worst = std::max(worst, (lo.mass(i) * (1.0 + step * rM) + step * lo.drag(i)) /
-                                  (stiffness_weight(step) * std::max(lo.K.coeff(i, i), 1e-300)));
+                                  (stiffness_weight(step) * std::max(K_diagonal(i), 1e-300)));
     return worst < kNegligibleInertia;
   };
   bool refactor;
-  if (s.settings.body_factorization == BodyFactorization::per_run && (!factor.factorized || factor.rest_state) &&
-      scalable(h) && scalable(s.settings.step_s)) {
+  if (may_reuse_rest_factor && scalable(h) && scalable(s.settings.step_s)) {
     if (!factor.factorized) {
       lap(s.times.body_assembly);
       s.use_rest_factor(handle);
@@ -286,10 +308,12 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     }
     refactor = false;
   } else {
+    if (!assembled) assemble();
     refactor = s.settings.body_factorization == BodyFactorization::per_internal_step || !factor.factorized ||
                (h != factor.h && !(scalable(h) && scalable(factor.h)));
   }
-  implicit_euler_system(lo, s.v, h, s.settings.damping, refactor ? &s.body_A : nullptr, b);
+  if (refactor) implicit_euler_system(lo, s.v, h, s.settings.damping, &s.body_A, b);
+  else b = implicit_euler_rhs(lo, Kv, s.v, h, s.settings.damping);
   lap(s.times.body_assembly);
   if (refactor) {
     factor.rest_state = false;

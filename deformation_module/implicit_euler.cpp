@@ -3,13 +3,19 @@
 
 namespace filogen::deformation {
 
+Eigen::VectorXd implicit_euler_rhs(const LinearizedObject& o, const Eigen::VectorXd& Kv, const Eigen::VectorXd& v,
+                                   double h, const RayleighDamping& damping) {
+  const double rK = damping.stiffness_s, rM = damping.mass_per_s;
+  const Eigen::VectorXd diag_B = rM * o.mass + o.drag;  // B = rK K + diag_B
+  return h * (o.f - o.g - rK * Kv - diag_B.cwiseProduct(v) - h * Kv);
+}
+
 void implicit_euler_system(const LinearizedObject& o, const Eigen::VectorXd& v, double h,
                            const RayleighDamping& damping, Eigen::SparseMatrix<double>* A_out, Eigen::VectorXd& b) {
   const double rK = damping.stiffness_s, rM = damping.mass_per_s;
-  const Eigen::VectorXd Kv = o.K * v;
-  const Eigen::VectorXd diag_B = rM * o.mass + o.drag;  // B = rK K + diag_B
-  b = h * (o.f - o.g - rK * Kv - diag_B.cwiseProduct(v) - h * Kv);
+  b = implicit_euler_rhs(o, o.K * v, v, h, damping);
   if (!A_out) return;
+  const Eigen::VectorXd diag_B = rM * o.mass + o.drag;  // B = rK K + diag_B
   Eigen::SparseMatrix<double>& A = *A_out;
   if (A.nonZeros() != o.K.nonZeros() || A.rows() != o.K.rows()) A = o.K;
   else std::copy(o.K.valuePtr(), o.K.valuePtr() + o.K.nonZeros(), A.valuePtr());

@@ -30,6 +30,10 @@ struct LinearizedObject {
   Eigen::VectorXd f;                 ///< external forces
 };
 
+/// b of the step above from the product K·v (`Kv`) instead of o.K, which is not read: for a
+/// step that reuses a factorization and computes K·v without assembling K.
+Eigen::VectorXd implicit_euler_rhs(const LinearizedObject& o, const Eigen::VectorXd& Kv, const Eigen::VectorXd& v,
+                                   double h, const RayleighDamping& damping);
 /// Forms b and, unless A is null, A of the step above. A keeps K's sparsity pattern (K must
 /// hold its diagonal).
 void implicit_euler_system(const LinearizedObject& o, const Eigen::VectorXd& v, double h,

@@ -464,6 +464,46 @@ void TetBody::internal_forces_and_stiffness(const Eigen::VectorXd& x, Eigen::Vec
   I.assemble(pol, K);
 }
 
+void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, const Eigen::VectorXd& v,
+                                                    Eigen::VectorXd& g, Eigen::VectorXd& Kv,
+                                                    Eigen::VectorXd& diagonal) const {
+  const Impl& I = *impl_;
+  I.check_x(x);
+  I.check_x(v);
+  std::vector<Matrix3d> Fs;
+  std::vector<Polar> pol;
+  I.decompose_all(x, Fs, pol);
+  I.forces(Fs, pol, g);
+  if (I.nodal) {  // the nodal-pressure term couples two rings of vertices: assembled
+    Eigen::SparseMatrix<double> K;
+    I.assemble(pol, K);
+    Kv = K * v;
+    diagonal = K.diagonal();
+    return;
+  }
+  const Eigen::Index n3 = 3 * static_cast<Eigen::Index>(I.rest.size());
+  Kv.setZero(n3);
+  diagonal.setZero(n3);
+  const double mu = I.mu, cvol = I.lambda;
+  for (std::int32_t t = 0; t < I.m(); ++t) {
+    const auto& vt = I.tets[t];
+    std::array<Vector3d, 4> mr;
+    Matrix3d G = Matrix3d::Zero();
+    for (int a = 0; a < 4; ++a) {
+      mr[a] = pol[t].R * I.grad_n[t][a];
+      G.noalias() += v.segment<3>(3 * vt[a]) * mr[a].transpose();
+    }
+    const double V = I.rest_volume[t];
+    const Matrix3d S = V * (mu * (G + G.transpose()) + cvol * G.trace() * Matrix3d::Identity());
+    for (int a = 0; a < 4; ++a) {
+      Kv.segment<3>(3 * vt[a]) += S * mr[a];
+      // block(a, a)(r, r) = V [μ |m_a|² + (μ + c) m_a[r]²]
+      diagonal.segment<3>(3 * vt[a]) +=
+          V * (mu * mr[a].squaredNorm() * Vector3d::Ones() + (mu + cvol) * mr[a].cwiseAbs2());
+    }
+  }
+}
+
 Eigen::Matrix3d TetBody::rotation(const Eigen::VectorXd& x, std::int32_t t) const {
   const Impl& I = *impl_;
   I.check_x(x);

@@ -244,6 +244,25 @@ TEST_P(TetBodyMaterials, StiffnessMatchesFiniteDifferencesOfForces) {
   EXPECT_LT(strained, kFdStiffnessStrainedRel);
 }
 
+// The matrix-free product (what a step reusing a factorization uses) equals the assembled K·v,
+// K's diagonal and g, for a rotated and strained body.
+TEST_P(TetBodyMaterials, MatrixFreeProductEqualsTheAssembledStiffness) {
+  const BodyMaterial m = material(0.4, GetParam());
+  const TetBody body = box_body(3, m);
+  std::mt19937 rng(8);
+  const VectorXd x = affine(body, random_rotation(rng) * (Matrix3d::Identity() + 0.05 * random_matrix(rng)), Vector3d(1, 2, 3));
+  const VectorXd v = random_vector(rng, 3 * body.vertex_count());
+  Eigen::SparseMatrix<double> K;
+  VectorXd g, g_free, Kv, diagonal;
+  body.internal_forces_and_stiffness(x, g, K);
+  body.internal_forces_and_stiffness_product(x, v, g_free, Kv, diagonal);
+  constexpr double kRoundOffRel = 1e-12;
+  const VectorXd Kv_assembled = K * v, diagonal_assembled = K.diagonal();
+  EXPECT_LT((Kv - Kv_assembled).norm(), kRoundOffRel * Kv_assembled.norm());
+  EXPECT_LT((diagonal - diagonal_assembled).norm(), kRoundOffRel * diagonal_assembled.norm());
+  EXPECT_EQ(g_free, g);
+}
+
 // The pattern is fixed, both triangles are stored, K is symmetric PSD with the 6 rigid modes in
 // its kernel at rest.
 TEST_P(TetBodyMaterials, StiffnessPatternIsFixedSymmetricAndPositiveSemiDefinite) {
