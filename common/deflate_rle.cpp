@@ -106,11 +106,9 @@ std::size_t run_length(const std::uint8_t* p, std::size_t max, std::uint8_t valu
 
 std::size_t deflate_rle_fixed_bound(std::size_t n) { return n + n / 8 + 32; }
 
-std::size_t deflate_rle_fixed(const std::uint8_t* in, std::size_t n, std::uint8_t* out) {
+std::size_t deflate_rle_fixed_final_block(const std::uint8_t* in, std::size_t n, std::uint8_t* out) {
   static_assert(std::endian::native == std::endian::little, "run_length assumes a little-endian machine");
-  out[0] = 0x78;  // deflate, 32 KiB window
-  out[1] = 0x01;  // no dictionary, fastest level; (0x78 · 256 + 0x01) is a multiple of 31
-  BitWriter w(out + 2);
+  BitWriter w(out);
   w.put({0b011, 3});  // BFINAL = 1, BTYPE = 01 (fixed Huffman codes)
   constexpr std::size_t kLongestMatch = 258;
   std::size_t i = 0;
@@ -125,7 +123,13 @@ std::size_t deflate_rle_fixed(const std::uint8_t* in, std::size_t n, std::uint8_
     }
   }
   w.put(kTables.end_of_block);
-  std::uint8_t* end = w.finish();
+  return static_cast<std::size_t>(w.finish() - out);
+}
+
+std::size_t deflate_rle_fixed(const std::uint8_t* in, std::size_t n, std::uint8_t* out) {
+  out[0] = 0x78;  // deflate, 32 KiB window
+  out[1] = 0x01;  // no dictionary, fastest level; (0x78 · 256 + 0x01) is a multiple of 31
+  std::uint8_t* end = out + 2 + deflate_rle_fixed_final_block(in, n, out + 2);
   const std::uint32_t adler = libdeflate_adler32(1, in, n);
   for (int shift = 24; shift >= 0; shift -= 8) *end++ = static_cast<std::uint8_t>(adler >> shift);
   return static_cast<std::size_t>(end - out);

@@ -27,4 +27,10 @@ std::size_t deflate_rle_fixed_bound(std::size_t n);
 /// bytes) and returns its size.
 std::size_t deflate_rle_fixed(const std::uint8_t* in, std::size_t n, std::uint8_t* out);
 
+/// The same coding as one final deflate block only (no zlib header, no Adler-32), starting at a
+/// byte boundary and padded to one: the end of a stream whose earlier part another encoder made
+/// and flushed to a byte boundary (zlib's Z_SYNC_FLUSH). Its first byte is coded as a literal.
+/// Returns the bytes written (at most deflate_rle_fixed_bound(n)).
+std::size_t deflate_rle_fixed_final_block(const std::uint8_t* in, std::size_t n, std::uint8_t* out);
+
 }  // namespace filogen

@@ -326,26 +326,44 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
       // overexpressing frame's /labels 4 ms against zlib's 47 ms (one thread, its 126 non-zero
       // chunks) for 0.09 against 0.04 MB. Where there is content between the runs (the
       // phantom's counts), its fixed codes would make the file 3x larger (1.14 against 0.36 MB),
-      // so zlib's run-length strategy (matches at distance 1 only): 30 % smaller than zlib's
-      // default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than libdeflate
-      // at any level (61 ms against 83-112 ms, one thread, all chunks).
-      std::size_t changes = 0;  // positions where the byte differs from the one before
-      for (std::size_t i = 1; i < shuffled.size(); ++i) changes += shuffled[i] != shuffled[i - 1];
-      if (64 * changes <= shuffled.size()) {
+      // so zlib's run-length strategy (matches at distance 1 only) codes that part: 30 % smaller
+      // than zlib's default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than
+      // libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
+      // Byte planes are judged one by one: the phantom's high bytes are runs of zeros even where
+      // its counts are not. zlib codes the planes before the first of the trailing run-only ones
+      // and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block codes
+      // those (on the phantom 31 against 53 ms for its chunks, 0.41 against 0.36 MB).
+      const std::size_t plane = elements;
+      std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib, the rest run-length coded
+      for (std::size_t b = 0; b < sizeof(T); ++b) {
+        const Bytef* q = shuffled.data() + b * plane;
+        std::size_t changes = 0;  // positions where the byte differs from the one before
+        for (std::size_t i = 1; i < plane; ++i) changes += q[i] != q[i - 1];
+        if (64 * changes > plane) zlib_planes = b + 1;
+      }
+      if (zlib_planes == 0) {
         out.resize(deflate_rle_fixed_bound(shuffled.size()));
         out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
         return;
       }
+      const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
       z_stream stream{};
       if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return void(failed = true);
-      out.resize(deflateBound(&stream, static_cast<uLong>(shuffled.size())));
+      out.resize(deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4);
       stream.next_in = shuffled.data();
-      stream.avail_in = static_cast<uInt>(shuffled.size());
+      stream.avail_in = static_cast<uInt>(zlib_bytes);
       stream.next_out = out.data();
       stream.avail_out = static_cast<uInt>(out.size());
-      if (deflate(&stream, Z_FINISH) != Z_STREAM_END) failed = true;
-      out.resize(stream.total_out);
+      const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
+      if (rest > 0 ? (status != Z_OK || stream.avail_in != 0) : status != Z_STREAM_END) failed = true;
+      std::size_t size = stream.total_out;
       deflateEnd(&stream);
+      if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
+        size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, out.data() + size);
+        const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
+        for (int shift = 24; shift >= 0; shift -= 8) out[size++] = static_cast<Bytef>(adler >> shift);
+      }
+      out.resize(size);
     });
     if (failed) return std::nullopt;
     for (std::int64_t k = 0; k < count; ++k) {

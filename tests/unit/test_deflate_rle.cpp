@@ -77,5 +77,34 @@ TEST(DeflateRle, ContentWithoutRunsAndAShuffledImageChunk) {
   EXPECT_LT(encode(chunk).size(), elements * 9 / 8 + 1024);
 }
 
+TEST(DeflateRle, AFinalBlockAfterZlibsSyncFlushEndsAValidStream) {
+  // How common/h5.cpp codes a phantom chunk: its counts' byte plane by zlib, flushed to a byte
+  // boundary, then the zero planes as deflate_rle_fixed_final_block, then the Adler-32.
+  Rng rng(2, "test", 0, 0);
+  const std::size_t plane = 8 * 64 * 64;
+  std::vector<std::uint8_t> chunk(4 * plane, 0);
+  for (std::size_t i = 0; i < plane; ++i)
+    if (rng.uniform() < 0.3) chunk[i] = static_cast<std::uint8_t>(1 + rng.below(30));
+  std::vector<std::uint8_t> z(compressBound(static_cast<uLong>(chunk.size())) + deflate_rle_fixed_bound(3 * plane));
+  z_stream stream{};
+  ASSERT_EQ(deflateInit2(&stream, 1, Z_DEFLATED, 15, 8, Z_RLE), Z_OK);
+  stream.next_in = chunk.data();
+  stream.avail_in = static_cast<uInt>(plane);
+  stream.next_out = z.data();
+  stream.avail_out = static_cast<uInt>(z.size());
+  ASSERT_EQ(deflate(&stream, Z_SYNC_FLUSH), Z_OK);
+  std::size_t size = stream.total_out;
+  deflateEnd(&stream);
+  size += deflate_rle_fixed_final_block(chunk.data() + plane, 3 * plane, z.data() + size);
+  const std::uint32_t adler = libdeflate_adler32(1, chunk.data(), chunk.size());
+  for (int shift = 24; shift >= 0; shift -= 8) z[size++] = static_cast<std::uint8_t>(adler >> shift);
+  z.resize(size);
+  std::vector<std::uint8_t> back(chunk.size() + 1);
+  uLongf got = static_cast<uLongf>(back.size());
+  ASSERT_EQ(uncompress(back.data(), &got, z.data(), static_cast<uLong>(z.size())), Z_OK);
+  back.resize(got);
+  EXPECT_EQ(back, chunk);
+}
+
 }  // namespace
 }  // namespace filogen

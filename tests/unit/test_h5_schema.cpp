@@ -813,6 +813,35 @@ TEST(H5Writer, ImageIsCompressedAndReadsBack) {
   H5Fclose(f);
 }
 
+TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
+  // A third of the voxels hold small counts: each chunk's low byte plane goes to zlib, its zero
+  // high byte plane to the run-length encoder after zlib's flush (one stream per chunk).
+  TempDir dir;
+  const fs::path file = dir.path() / "image.h5";
+  constexpr std::size_t nz = 9, ny = 70, nx = 66;
+  std::vector<std::uint16_t> image(nz * ny * nx, 0);
+  std::uint64_t x = 12345;
+  for (auto& v : image) {
+    x = x * 6364136223846793005ull + 1442695040888963407ull;
+    if ((x >> 60) < 5) v = static_cast<std::uint16_t>(1 + ((x >> 33) % 200));
+  }
+  {
+    h5::Writer w(file, FileKind::image, test_provenance());
+    w.write<std::uint16_t>("/image", image, {nz, ny, nx});
+    w.write_attribute("/image", "voxel_size_um", {1.0, 0.126, 0.126});
+    w.write_attribute("/image", "origin_um", {0.0, 0.0, 0.0});
+    w.commit();
+  }
+  EXPECT_EQ(h5::Reader(file, FileKind::image).read<std::uint16_t>("/image").data, image);
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
+  std::vector<std::uint16_t> by_hdf5(image.size());
+  EXPECT_GE(H5Dread(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, by_hdf5.data()), 0);
+  EXPECT_EQ(by_hdf5, image);
+  H5Dclose(ds);
+  H5Fclose(f);
+}
+
 TEST(Validate, SolverAttributeOfTheWrongType) {
   // A /solver group whose residual is a string (a foreign or damaged file) must be rejected with
   // a message, not read as a number.
