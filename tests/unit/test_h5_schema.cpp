@@ -779,6 +779,20 @@ TEST(H5Writer, StaleTmpFromACrashIsOverwritten) {
   EXPECT_FALSE(fs::exists(file.string() + ".tmp"));
 }
 
+/// /image of `file` read through HDF5's own filter pipeline (zlib), as h5py and Fiji read it,
+/// not through our chunk decoder.
+std::vector<std::uint16_t> image_read_by_hdf5(const fs::path& file) {
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
+  const hid_t space = H5Dget_space(ds);
+  std::vector<std::uint16_t> values(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space)));
+  EXPECT_GE(H5Dread(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), 0);
+  H5Sclose(space);
+  H5Dclose(ds);
+  H5Fclose(f);
+  return values;
+}
+
 TEST(H5Writer, ImageIsCompressedAndReadsBack) {
   // A larger /image exercises the chunked, shuffled, deflated layout and the block-wise scan.
   TempDir dir;
@@ -804,13 +818,7 @@ TEST(H5Writer, ImageIsCompressedAndReadsBack) {
   EXPECT_EQ(*r.summary().datasets[0].max, static_cast<double>(*std::max_element(image.begin(), image.end())));
   // Its chunks are mostly non-zero, so libdeflate compressed them: HDF5's own filter pipeline
   // (zlib), as h5py and Fiji use it, reads the same values.
-  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
-  std::vector<std::uint16_t> by_hdf5(image.size());
-  EXPECT_GE(H5Dread(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, by_hdf5.data()), 0);
-  EXPECT_EQ(by_hdf5, image);
-  H5Dclose(ds);
-  H5Fclose(f);
+  EXPECT_EQ(image_read_by_hdf5(file), image);
 }
 
 TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
@@ -833,13 +841,7 @@ TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
     w.commit();
   }
   EXPECT_EQ(h5::Reader(file, FileKind::image).read<std::uint16_t>("/image").data, image);
-  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
-  std::vector<std::uint16_t> by_hdf5(image.size());
-  EXPECT_GE(H5Dread(ds, H5T_NATIVE_UINT16, H5S_ALL, H5S_ALL, H5P_DEFAULT, by_hdf5.data()), 0);
-  EXPECT_EQ(by_hdf5, image);
-  H5Dclose(ds);
-  H5Fclose(f);
+  EXPECT_EQ(image_read_by_hdf5(file), image);
 }
 
 TEST(Validate, SolverAttributeOfTheWrongType) {
