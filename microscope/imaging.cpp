@@ -94,6 +94,18 @@ struct Scratch {
   Scratch& operator=(const Scratch&) = delete;
 };
 
+/// Gathers spectrum columns [c0, c0 + kBlock) of planes [0, planes) into `block` as [column][z]
+/// (pz values per column), zeros for the planes beyond (those of the grid outside the box).
+void gather_columns(const fftwf_complex* spectrum, std::int64_t stride, std::int64_t c0, std::int64_t planes,
+                    std::int64_t pz, fftwf_complex* block) {
+  for (std::int64_t z = 0; z < planes; ++z)
+    for (std::int64_t j = 0; j < kBlock; ++j) {
+      block[j * pz + z][0] = spectrum[z * stride + c0 + j][0];
+      block[j * pz + z][1] = spectrum[z * stride + c0 + j][1];
+    }
+  for (std::int64_t j = 0; j < kBlock; ++j) std::fill_n(&block[j * pz + planes][0], 2 * (pz - planes), 0.0f);
+}
+
 /// Runs work(scratch, i) for i in [0, n) on up to `threads` workers, each with its own Scratch.
 template <class F>
 void for_each_with_scratch(std::int64_t n, int threads, std::size_t plane_floats, std::size_t block_complex, F&& work) {
@@ -230,11 +242,7 @@ FftConvolver::FftConvolver(const Psf& psf, const std::array<std::int64_t, 3>& sh
   const float scale = 1.0f / static_cast<float>(pz * py * px);
   for_each_with_scratch(P.stride / kBlock, P.threads, 0, P.block_complex, [&](Scratch& s, std::int64_t b) {
     const std::int64_t c0 = b * kBlock;
-    for (std::int64_t z = 0; z < pz; ++z)
-      for (std::int64_t j = 0; j < kBlock; ++j) {
-        s.block[j * pz + z][0] = P.spectrum[z * P.stride + c0 + j][0];
-        s.block[j * pz + z][1] = P.spectrum[z * P.stride + c0 + j][1];
-      }
+    gather_columns(P.spectrum, P.stride, c0, pz, pz, s.block);
     fftwf_execute_dft(P.z_forward, s.block, s.block);
     for (std::int64_t i = 0; i < kBlock * pz; ++i) {
       P.kernel[c0 * pz + i][0] = scale * s.block[i][0];
@@ -276,12 +284,7 @@ void FftConvolver::forward_and_multiply(const float* in, const std::array<std::i
   const float* kernel = P.cached_kernel ? P.cached_kernel->spectrum() : reinterpret_cast<const float*>(P.kernel);
   for_each_with_scratch(P.stride / kBlock, P.threads, 0, P.block_complex, [&](Scratch& s, std::int64_t b) {
     const std::int64_t c0 = b * kBlock;
-    for (std::int64_t z = 0; z < shape_[0]; ++z)
-      for (std::int64_t j = 0; j < kBlock; ++j) {
-        s.block[j * pz + z][0] = P.spectrum[z * P.stride + c0 + j][0];
-        s.block[j * pz + z][1] = P.spectrum[z * P.stride + c0 + j][1];
-      }
-    for (std::int64_t j = 0; j < kBlock; ++j) std::fill_n(&s.block[j * pz + shape_[0]][0], 2 * (pz - shape_[0]), 0.0f);
+    gather_columns(P.spectrum, P.stride, c0, shape_[0], pz, s.block);
     fftwf_execute_dft(P.z_forward, s.block, s.block);
     const float* k = kernel + 2 * c0 * pz;
     for (std::int64_t i = 0; i < kBlock * pz; ++i) {
@@ -294,20 +297,26 @@ void FftConvolver::forward_and_multiply(const float* in, const std::array<std::i
   });
 }
 
-template <class Complex, class PlaneOutput>
-void FftConvolver::inverse_planes(std::int64_t planes, Complex* spectra, PlaneOutput&& take) {
+template <class Complex>
+void FftConvolver::inverse_planes(std::int64_t planes, Complex* spectra, float* out) {
   Plans& P = *plans_;
+  const std::int64_t px = padded_[2];
   for_each_with_scratch(planes, P.threads, P.plane_floats, 0, [&](Scratch& s, std::int64_t o) {
     // FFTW's c2r overwrites its input: every plane's spectrum is used once.
     fftwf_execute_dft_c2r(P.plane_inverse, spectra + o * P.stride, s.plane);
-    take(o, s.plane);
+    for (std::int64_t y = 0; y < shape_[1]; ++y) {
+      const float* from = s.plane + y * px;
+      float* to = out + (o * shape_[1] + y) * shape_[2];
+      // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
+      for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
+    }
   });
 }
 
 void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 3>& in_shape,
                                 const std::array<std::int64_t, 3>& begin, float* out) {
   Plans& P = *plans_;
-  const std::int64_t pz = padded_[0], px = padded_[2];
+  const std::int64_t pz = padded_[0];
   // The z transform's result goes back into the planes of the box (the input has been read whole).
   forward_and_multiply(in, in_shape, begin, [&](const fftwf_complex* block, std::int64_t c0) {
     for (std::int64_t z = 0; z < shape_[0]; ++z)
@@ -316,21 +325,14 @@ void FftConvolver::convolve_box(const float* in, const std::array<std::int64_t, 
         P.spectrum[z * P.stride + c0 + j][1] = block[j * pz + z][1];
       }
   });
-  inverse_planes(shape_[0], P.spectrum, [&](std::int64_t z, const float* plane) {
-    for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      const float* from = plane + y * px;
-      float* to = out + idx(shape_, z, y, 0);
-      // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
-      for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
-    }
-  });
+  inverse_planes(shape_[0], P.spectrum, out);
 }
 
 void FftConvolver::convolve_box_integrated(const float* in, const std::array<std::int64_t, 3>& in_shape,
                                            const std::array<std::int64_t, 3>& begin, const AxisWeights& planes,
                                            float* out) {
   Plans& P = *plans_;
-  const std::int64_t pz = padded_[0], px = padded_[2];
+  const std::int64_t pz = padded_[0];
   const auto n_out = static_cast<std::int64_t>(planes.first.size());
   for (std::int64_t o = 0; o < n_out; ++o)
     if (!planes.weights[o].empty() &&
@@ -356,14 +358,7 @@ void FftConvolver::convolve_box_integrated(const float* in, const std::array<std
       }
     }
   });
-  inverse_planes(n_out, sums, [&](std::int64_t o, const float* plane) {
-    for (std::int64_t y = 0; y < shape_[1]; ++y) {
-      const float* from = plane + y * px;
-      float* to = out + (o * shape_[1] + y) * shape_[2];
-      // Round-off of the FFT leaves tiny negative values where the true result is ≥ 0.
-      for (std::int64_t x = 0; x < shape_[2]; ++x) to[x] = std::max(0.0f, from[x]);
-    }
-  });
+  inverse_planes(n_out, sums, out);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -502,17 +497,29 @@ BlurRegion blur_region(const Volume& phantom, const std::array<std::int64_t, 3>&
   return r;
 }
 
-Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
-            bool measure) {
+namespace {
+void check_sampling(const Psf& psf, const Volume& phantom, const char* who) {
   for (std::size_t a = 0; a < 3; ++a)
     if (std::abs(psf.voxel_size_um[a] - phantom.voxel_size_um[a]) > 1e-6 * phantom.voxel_size_um[a])
-      throw std::logic_error("blur: the PSF is not sampled on the phantom's voxel size");
-  const BlurRegion region = blur_region(phantom, psf.shape);
-  Volume out;
-  out.shape = region.box.shape();
-  out.voxel_size_um = phantom.voxel_size_um;
+      throw std::logic_error(fmt::format("{}: the PSF is not sampled on the phantom's voxel size", who));
+}
+
+/// The grid of `box` of `phantom` (shape, voxel size, origin; no data).
+Volume box_grid(const Volume& phantom, const Box& box) {
+  Volume g;
+  g.shape = box.shape();
+  g.voxel_size_um = phantom.voxel_size_um;
   for (std::size_t a = 0; a < 3; ++a)
-    out.origin_um[a] = phantom.origin_um[a] + static_cast<double>(region.box.begin[a]) * phantom.voxel_size_um[a];
+    g.origin_um[a] = phantom.origin_um[a] + static_cast<double>(box.begin[a]) * phantom.voxel_size_um[a];
+  return g;
+}
+}  // namespace
+
+Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std::filesystem::path>& cache_dir,
+            bool measure) {
+  check_sampling(psf, phantom, "blur");
+  const BlurRegion region = blur_region(phantom, psf.shape);
+  Volume out = box_grid(phantom, region.box);
   if (region.signal.empty()) return out;
   if (const auto separable = separable_factors(psf)) {
     convolve_separable(phantom, region.box, *separable, threads, out);
@@ -533,19 +540,12 @@ Volume blur(Volume phantom, const Psf& psf, int threads, const std::optional<std
 void blur_onto(Volume phantom, const Psf& psf, Volume& image, int threads,
                const std::optional<std::filesystem::path>& cache_dir, bool measure) {
   const BlurRegion region = blur_region(phantom, psf.shape);
-  Volume box;  // blur()'s result grid (its values are never stored on the fused path)
-  box.shape = region.box.shape();
-  box.voxel_size_um = phantom.voxel_size_um;
-  for (std::size_t a = 0; a < 3; ++a)
-    box.origin_um[a] = phantom.origin_um[a] + static_cast<double>(region.box.begin[a]) * phantom.voxel_size_um[a];
-  const auto lateral = lateral_offset(box, image);
-  if (region.signal.empty() || !lateral) {
+  const Volume box = box_grid(phantom, region.box);  // blur()'s result grid, never filled here
+  if (region.signal.empty() || !lateral_offset(box, image)) {
     integrate_onto(blur(std::move(phantom), psf, threads, cache_dir, measure), image);
     return;
   }
-  for (std::size_t a = 0; a < 3; ++a)
-    if (std::abs(psf.voxel_size_um[a] - phantom.voxel_size_um[a]) > 1e-6 * phantom.voxel_size_um[a])
-      throw std::logic_error("blur_onto: the PSF is not sampled on the phantom's voxel size");
+  check_sampling(psf, phantom, "blur_onto");
   FftConvolver conv(psf, box.shape, threads, cache_dir, measure, region.period);
   log::debug("blur: signal + PSF reach {} × {} × {} of the phantom's {} × {} × {}, FFT grid {} × {} × {}, kernel "
              "spectrum {}, integrated onto {} planes",
@@ -554,17 +554,15 @@ void blur_onto(Volume phantom, const Psf& psf, Volume& image, int threads,
              conv.kernel_from_cache() ? "from the cache" : "computed", image.shape[0]);
   const AxisWeights wz = axis_weights(box.shape[0], box.voxel_size_um[0], box.origin_um[0], image.shape[0],
                                       image.voxel_size_um[0], image.origin_um[0]);
-  const std::int64_t ny = box.shape[1], nx = box.shape[2];
-  std::vector<float> planes(static_cast<std::size_t>(image.shape[0] * ny * nx));
-  conv.convolve_box_integrated(phantom.data.data(), phantom.shape, region.box.begin, wz, planes.data());
-  std::fill(image.data.begin(), image.data.end(), 0.0f);
-  const std::array<std::int64_t, 3>& offset = *lateral;
-  const std::int64_t y0 = std::max<std::int64_t>(0, -offset[1]), y1 = std::min(ny, image.shape[1] - offset[1]);
-  const std::int64_t x0 = std::max<std::int64_t>(0, -offset[2]), x1 = std::min(nx, image.shape[2] - offset[2]);
-  for (std::int64_t o = 0; o < image.shape[0]; ++o)
-    for (std::int64_t y = y0; y < y1; ++y)
-      std::copy(&planes[static_cast<std::size_t>((o * ny + y) * nx + x0)], &planes[static_cast<std::size_t>((o * ny + y) * nx + x1)],
-                &image.data[idx(image.shape, o, y + offset[1], x0 + offset[2])]);
+  // The box's y × x extent on the image's z-planes; placed into the image by integrate_onto (its
+  // z weights are then 1 for the plane itself).
+  Volume planes = box;
+  planes.shape[0] = image.shape[0];
+  planes.voxel_size_um[0] = image.voxel_size_um[0];
+  planes.origin_um[0] = image.origin_um[0];
+  planes.data.resize(static_cast<std::size_t>(planes.size()));
+  conv.convolve_box_integrated(phantom.data.data(), phantom.shape, region.box.begin, wz, planes.data.data());
+  integrate_onto(planes, image);
 }
 
 Volume output_grid(const Volume& v, const std::array<double, 3>& voxel) {
@@ -579,7 +577,6 @@ Volume output_grid(const Volume& v, const std::array<double, 3>& voxel) {
   out.data.assign(static_cast<std::size_t>(out.size()), 0.0f);
   return out;
 }
-
 
 void integrate_onto(const Volume& in, Volume& out) {
   std::fill(out.data.begin(), out.data.end(), 0.0f);

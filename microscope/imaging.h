@@ -104,10 +104,11 @@ class FftConvolver {
   template <class ColumnOutput>
   void forward_and_multiply(const float* in, const std::array<std::int64_t, 3>& in_shape,
                             const std::array<std::int64_t, 3>& begin, ColumnOutput&& output);
-  /// The 2D inverse transforms of `planes` plane spectra (laid out as the spectrum's planes);
-  /// take(o, plane) receives each real plane (padded_[1] × padded_[2]).
-  template <class Complex, class PlaneOutput>
-  void inverse_planes(std::int64_t planes, Complex* spectra, PlaneOutput&& take);
+  /// The 2D inverse transforms of `planes` plane spectra (laid out as the spectrum's planes; FFTW
+  /// overwrites them), written as planes of the box's y × x extent into `out` (row-major), clipped
+  /// at 0.
+  template <class Complex>  // fftwf_complex: this header does not include FFTW's
+  void inverse_planes(std::int64_t planes, Complex* spectra, float* out);
 
   struct Plans;
   std::unique_ptr<Plans> plans_;
