@@ -7,6 +7,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <memory>
 #include <array>
 #include <atomic>
 #include <cstring>
@@ -272,6 +273,75 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
     for (std::size_t i = 0; i < elements; ++i) out[i * size + b] = shuffled[b * elements + i];
 }
 
+/// A libdeflate compressor for this thread, made on its first chunk (not one per chunk).
+libdeflate_compressor* thread_compressor() {
+  thread_local const std::unique_ptr<libdeflate_compressor, void (*)(libdeflate_compressor*)> compressor(
+      libdeflate_alloc_compressor(kDeflateLevel), libdeflate_free_compressor);
+  return compressor.get();
+}
+
+/// Deflates one shuffled chunk (`elements` values of `value_bytes` bytes, `non_zero` of them not
+/// zero) into `out` as a zlib stream, with the coder that suits its content. False on failure.
+bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std::size_t value_bytes,
+                   std::size_t non_zero, std::vector<Bytef>& out) {
+  if (2 * non_zero > elements) {
+    // Mostly signal (the camera's image, all noise and offset): libdeflate's level 1, which on
+    // an overexpressing frame's image.h5 took 10 ms against zlib's 24 ms (one thread) for
+    // 0.57 against 0.55 MB. It loses on mostly-zero chunks (below).
+    libdeflate_compressor* compressor = thread_compressor();
+    if (!compressor) return false;
+    out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
+    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
+    if (size == 0) return false;
+    out.resize(size);
+    return true;
+  }
+  // Mostly background. Where the shuffled bytes are nearly all runs (label images: one label
+  // along a row, zero high bytes), deflate_rle_fixed (common/deflate_rle.h): on an
+  // overexpressing frame's /labels 4 ms against zlib's 47 ms (one thread, its 126 non-zero
+  // chunks) for 0.09 against 0.04 MB. Where there is content between the runs (the
+  // phantom's counts), its fixed codes would make the file 3x larger (1.14 against 0.36 MB),
+  // so zlib's run-length strategy (matches at distance 1 only) codes that part: 30 % smaller
+  // than zlib's default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than
+  // libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
+  // Byte planes are judged one by one: the phantom's high bytes are runs of zeros even where
+  // its counts are not. zlib codes the planes before the first of the trailing run-only ones
+  // and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block codes
+  // those (on the phantom 31 against 53 ms for its chunks, 0.41 against 0.36 MB).
+  const std::size_t plane = elements;
+  std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib, the rest run-length coded
+  for (std::size_t b = 0; b < value_bytes; ++b) {
+    const Bytef* q = shuffled.data() + b * plane;
+    std::size_t changes = 0;  // positions where the byte differs from the one before
+    for (std::size_t i = 1; i < plane; ++i) changes += q[i] != q[i - 1];
+    if (64 * changes > plane) zlib_planes = b + 1;
+  }
+  if (zlib_planes == 0) {
+    out.resize(deflate_rle_fixed_bound(shuffled.size()));
+    out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
+    return true;
+  }
+  const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
+  z_stream stream{};
+  if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return false;
+  out.resize(deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4);
+  stream.next_in = const_cast<Bytef*>(shuffled.data());  // zlib reads its input only
+  stream.avail_in = static_cast<uInt>(zlib_bytes);
+  stream.next_out = out.data();
+  stream.avail_out = static_cast<uInt>(out.size());
+  const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
+  const bool ok = rest > 0 ? status == Z_OK && stream.avail_in == 0 : status == Z_STREAM_END;
+  std::size_t size = stream.total_out;
+  deflateEnd(&stream);
+  if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
+    size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, out.data() + size);
+    const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
+    for (int shift = 24; shift >= 0; shift -= 8) out[size++] = static_cast<Bytef>(adler >> shift);
+  }
+  out.resize(size);
+  return ok;
+}
+
 /// Writes `data` (row-major, `dims`) into the chunked shuffle + deflate dataset `ds` chunk by
 /// chunk: the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is
 /// faster for the chunk's content) on default_threads() threads, exactly as HDF5's own filters
@@ -308,62 +378,7 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
       if (non_zero == 0) return;  // left unallocated: read back as the fill value 0
       shuffled.resize(elements * sizeof(T));
       shuffle(reinterpret_cast<const Bytef*>(values.data()), elements, sizeof(T), shuffled.data());
-      if (2 * non_zero > elements) {
-        // Mostly signal (the camera's image, all noise and offset): libdeflate's level 1, which on
-        // an overexpressing frame's image.h5 took 10 ms against zlib's 24 ms (one thread) for
-        // 0.57 against 0.55 MB. It loses on mostly-zero chunks (below).
-        libdeflate_compressor* compressor = libdeflate_alloc_compressor(kDeflateLevel);
-        if (!compressor) return void(failed = true);
-        out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
-        const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
-        libdeflate_free_compressor(compressor);
-        if (size == 0) return void(failed = true);
-        out.resize(size);
-        return;
-      }
-      // Mostly background. Where the shuffled bytes are nearly all runs (label images: one label
-      // along a row, zero high bytes), deflate_rle_fixed (common/deflate_rle.h): on an
-      // overexpressing frame's /labels 4 ms against zlib's 47 ms (one thread, its 126 non-zero
-      // chunks) for 0.09 against 0.04 MB. Where there is content between the runs (the
-      // phantom's counts), its fixed codes would make the file 3x larger (1.14 against 0.36 MB),
-      // so zlib's run-length strategy (matches at distance 1 only) codes that part: 30 % smaller
-      // than zlib's default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than
-      // libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
-      // Byte planes are judged one by one: the phantom's high bytes are runs of zeros even where
-      // its counts are not. zlib codes the planes before the first of the trailing run-only ones
-      // and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block codes
-      // those (on the phantom 31 against 53 ms for its chunks, 0.41 against 0.36 MB).
-      const std::size_t plane = elements;
-      std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib, the rest run-length coded
-      for (std::size_t b = 0; b < sizeof(T); ++b) {
-        const Bytef* q = shuffled.data() + b * plane;
-        std::size_t changes = 0;  // positions where the byte differs from the one before
-        for (std::size_t i = 1; i < plane; ++i) changes += q[i] != q[i - 1];
-        if (64 * changes > plane) zlib_planes = b + 1;
-      }
-      if (zlib_planes == 0) {
-        out.resize(deflate_rle_fixed_bound(shuffled.size()));
-        out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
-        return;
-      }
-      const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
-      z_stream stream{};
-      if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return void(failed = true);
-      out.resize(deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4);
-      stream.next_in = shuffled.data();
-      stream.avail_in = static_cast<uInt>(zlib_bytes);
-      stream.next_out = out.data();
-      stream.avail_out = static_cast<uInt>(out.size());
-      const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
-      if (rest > 0 ? (status != Z_OK || stream.avail_in != 0) : status != Z_STREAM_END) failed = true;
-      std::size_t size = stream.total_out;
-      deflateEnd(&stream);
-      if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
-        size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, out.data() + size);
-        const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
-        for (int shift = 24; shift >= 0; shift -= 8) out[size++] = static_cast<Bytef>(adler >> shift);
-      }
-      out.resize(size);
+      if (!deflate_chunk(shuffled, elements, sizeof(T), non_zero, out)) failed = true;
     });
     if (failed) return std::nullopt;
     for (std::int64_t k = 0; k < count; ++k) {
@@ -441,11 +456,11 @@ std::optional<bool> for_each_decoded_chunk(hid_t ds, Visit&& visit) {
       if (r.data.size() != bytes) return void(corrupt = true);
       std::memcpy(shuffled.data(), r.data.data(), bytes);
     } else {
-      libdeflate_decompressor* d = libdeflate_alloc_decompressor();
+      thread_local const std::unique_ptr<libdeflate_decompressor, void (*)(libdeflate_decompressor*)> d(
+          libdeflate_alloc_decompressor(), libdeflate_free_decompressor);  // per thread, not per chunk
       std::size_t got = 0;
-      const auto status = d ? libdeflate_zlib_decompress(d, r.data.data(), r.data.size(), shuffled.data(), bytes, &got)
+      const auto status = d ? libdeflate_zlib_decompress(d.get(), r.data.data(), r.data.size(), shuffled.data(), bytes, &got)
                             : LIBDEFLATE_BAD_DATA;
-      libdeflate_free_decompressor(d);
       if (status != LIBDEFLATE_SUCCESS || got != bytes) return void(corrupt = true);
     }
     if (r.mask & 1u) values.swap(shuffled);  // shuffle skipped
@@ -724,7 +739,8 @@ struct Reader::Impl {
   /// validation kept (handed over by from_kept), else the dataset decoded by decode(ds, out) into
   /// a fresh array whose pages are first touched on all threads, and its values checked.
   template <class Out, class FromKept, class Decode>
-  Array<Out> read_dataset(const std::string& dataset, FromKept&& from_kept, Decode&& decode) {
+  Array<Out> read_dataset(const DatasetSpec& spec, FromKept&& from_kept, Decode&& decode) {
+    const std::string& dataset = spec.path;
     if (!used.empty() && !used.count(dataset))
       throw std::logic_error(fmt::format("{} was opened for {} only: its values were not checked", path.string(),
                                          join({used.begin(), used.end()}, ", ")));
@@ -745,18 +761,14 @@ struct Reader::Impl {
     out.data.reserve(count);
     touch_pages_in_parallel(out.data.data(), count * sizeof(Out));  // e.g. a fresh 35 MB for a phantom
     out.data.resize(count);
-    if (count > 0) check_read(dataset, decode(ds.get(), out.data.data()), out.data.data(), count);
+    if (count > 0 && !decode(ds.get(), out.data.data()))
+      throw InputError(fmt::format("{}: dataset {} cannot be read: the file is truncated or corrupt", path.string(), dataset));
+    // The check validation would have made of an image's values: finiteness, which only a
+    // floating-point file type can lack (a phantom's counts read as floats need no scan).
+    const bool floating = spec.dtype == Dtype::float32 || spec.dtype == Dtype::float64;
+    if (count > 0 && floating && checked_on_read.count(dataset) && !detail::value_range(out.data.data(), count).finite)
+      throw InputError(fmt::format("{}: dataset {} holds NaN or infinite values", path.string(), dataset));
     return out;
-  }
-
-  /// The checks validation would have made of `path`'s values, on the values read; `read` is the
-  /// decoder's verdict.
-  template <class T>
-  void check_read(const std::string& path, bool read, const T* values, std::size_t count) const {
-    if (!read)
-      throw InputError(fmt::format("{}: dataset {} cannot be read: the file is truncated or corrupt", this->path.string(), path));
-    if (checked_on_read.count(path) && !detail::value_range(values, count).finite)
-      throw InputError(fmt::format("{}: dataset {} holds NaN or infinite values", this->path.string(), path));
   }
 };
 
@@ -816,7 +828,7 @@ Array<T> Reader::read(const std::string& path) const {
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
   return impl_->read_dataset<T>(
-      path, [](detail::Buffer& kept) { return std::move(std::get<std::vector<T>>(kept)); },
+      *spec, [](detail::Buffer& kept) { return std::move(std::get<std::vector<T>>(kept)); },
       [](hid_t ds, T* out) { return detail::read_all(ds, out); });
 }
 
@@ -825,7 +837,7 @@ Array<float> Reader::read_as_float(const std::string& path) const {
   if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
   if (spec->dtype == Dtype::string) throw std::logic_error(fmt::format("{} is a string dataset", path));
   return impl_->read_dataset<float>(
-      path,
+      *spec,
       [](detail::Buffer& kept) {
         return std::visit([](const auto& values) { return std::vector<float>(values.begin(), values.end()); }, kept);
       },

@@ -136,12 +136,12 @@ constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
 /// copy in the file's type is made).
 template <class T, class Out>
 std::optional<bool> read_shuffled_deflate_chunks(hid_t ds, Out* out);
-/// Reads the whole of dataset `ds` into `out` (its native type T, row-major): images by
-/// read_shuffled_deflate_chunks, any other dataset by H5Dread. False on a read error.
 /// The range of the values of such a dataset, its chunks decoded (in parallel) and dropped one by
 /// one, so memory stays bounded; nullopt and false as read_shuffled_deflate_chunks.
 template <class T>
 std::optional<bool> range_of_shuffled_deflate_chunks(hid_t ds, ValueRange& range);
+/// Reads the whole of dataset `ds` into `out` (its native type T, row-major): images by
+/// read_shuffled_deflate_chunks, any other dataset by H5Dread. False on a read error.
 template <class T>
 bool read_all(hid_t ds, T* out);
 /// read_all() converted to float (file type `dtype`): images by the chunk decoder, which
