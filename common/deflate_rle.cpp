@@ -62,11 +62,9 @@ class BitWriter {
   void put(Code c) {
     acc_ |= static_cast<std::uint64_t>(c.bits) << count_;
     count_ += c.count;
-    if (count_ >= 32) {
+    if (count_ >= 32) {  // the low four bytes, least significant first (a little-endian store)
       const auto low = static_cast<std::uint32_t>(acc_);
-      const std::uint8_t bytes[4] = {static_cast<std::uint8_t>(low), static_cast<std::uint8_t>(low >> 8),
-                                     static_cast<std::uint8_t>(low >> 16), static_cast<std::uint8_t>(low >> 24)};
-      std::memcpy(out_, bytes, 4);
+      std::memcpy(out_, &low, 4);
       out_ += 4;
       acc_ >>= 32;
       count_ -= 32;
@@ -107,7 +105,7 @@ std::size_t run_length(const std::uint8_t* p, std::size_t max, std::uint8_t valu
 std::size_t deflate_rle_fixed_bound(std::size_t n) { return n + n / 8 + 32; }
 
 std::size_t deflate_rle_fixed_final_block(const std::uint8_t* in, std::size_t n, std::uint8_t* out) {
-  static_assert(std::endian::native == std::endian::little, "run_length assumes a little-endian machine");
+  static_assert(std::endian::native == std::endian::little, "run_length and BitWriter assume a little-endian machine");
   BitWriter w(out);
   w.put({0b011, 3});  // BFINAL = 1, BTYPE = 01 (fixed Huffman codes)
   constexpr std::size_t kLongestMatch = 258;

@@ -70,14 +70,20 @@ Eigen::Matrix<double, 6, 1> violation(const Eigen::Vector3d& r, const Eigen::Mat
   return d;
 }
 
-/// The handle's springs to their targets at the end of the step, on the body at `x`:
-/// g += k (x − T), K += k I on every handle vertex.
-void add_handle_springs(const Handle& handle, const Eigen::VectorXd& x, LinearizedObject& o) {
+/// The handle's springs to their targets at the end of the step, on the body at `x`: their
+/// gradient g += k (x − T) on every handle vertex, and their stiffness k I given to
+/// add_stiffness(dof, k) for each of the vertex's three DoFs.
+template <class AddStiffness>
+void add_handle_springs(const Handle& handle, const Eigen::VectorXd& x, Eigen::VectorXd& g, AddStiffness&& add_stiffness) {
   for (std::size_t i = 0; i < handle.vertices.size(); ++i) {
     const int vtx = handle.vertices[i];
-    o.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (x.segment<3>(3 * vtx) - handle.targets[i]);
-    for (int c = 0; c < 3; ++c) o.K.coeffRef(3 * vtx + c, 3 * vtx + c) += handle.stiffness_pn_per_um;
+    g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (x.segment<3>(3 * vtx) - handle.targets[i]);
+    for (int c = 0; c < 3; ++c) add_stiffness(3 * vtx + c, handle.stiffness_pn_per_um);
   }
+}
+/// The same into an assembled object: K += k I.
+void add_handle_springs(const Handle& handle, const Eigen::VectorXd& x, LinearizedObject& o) {
+  add_handle_springs(handle, x, o.g, [&](int dof, double k) { o.K.coeffRef(dof, dof) += k; });
 }
 
 }  // namespace
@@ -276,12 +282,10 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   };
   if (may_reuse_rest_factor) {
     body.internal_forces_and_stiffness_product(s.x, s.v, lo.g, Kv, K_diagonal);
-    for (std::size_t i = 0; i < handle.vertices.size(); ++i) {  // add_handle_springs' terms
-      const int vtx = handle.vertices[i];
-      lo.g.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * (s.x.segment<3>(3 * vtx) - handle.targets[i]);
-      Kv.segment<3>(3 * vtx) += handle.stiffness_pn_per_um * s.v.segment<3>(3 * vtx);
-      K_diagonal.segment<3>(3 * vtx).array() += handle.stiffness_pn_per_um;
-    }
+    add_handle_springs(handle, s.x, lo.g, [&](int dof, double k) {
+      Kv(dof) += k * s.v(dof);
+      K_diagonal(dof) += k;
+    });
   } else {
     assemble();
   }
