@@ -342,14 +342,16 @@ bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std
   return ok;
 }
 
-/// Writes `data` (row-major, `dims`) into the chunked shuffle + deflate dataset `ds` chunk by
-/// chunk: the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is
-/// faster for the chunk's content) on default_threads() threads, exactly as HDF5's own filters
-/// would (so readers decode them with the standard pipeline), and all-zero chunks are skipped.
-/// The range of the values written (computed chunk by chunk as they are copied), or nullopt on a
-/// write error.
-template <class T>
-std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
+/// Writes the chunks of a 3-D image into the chunked shuffle + deflate dataset `ds` of `grid`:
+/// the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is faster
+/// for the chunk's content) on default_threads() threads, exactly as HDF5's own filters would (so
+/// readers decode them with the standard pipeline), and chunks of zeros only are not written (HDF5
+/// leaves them unallocated). `chunk_values(c, range, non_zero)` gives chunk c's values at full
+/// chunk size (zeros beyond the extent), or nullptr for a chunk of zeros, and sets the range of
+/// its values inside the extent and its count of non-zero values. The range of all the values
+/// written, or nullopt on a write error.
+template <class T, class ChunkValues>
+std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkGrid& grid, ChunkValues&& chunk_values) {
   const std::int64_t total = grid.count();
   const std::size_t elements = grid.elements();
   // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
@@ -363,21 +365,12 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
     parallel_for(count, default_threads(), [&](std::int64_t k) {
       std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
-      // The chunk at full size, zero beyond the dataset's extent; the scratch is kept per thread
-      // (a fresh 128 KiB buffer per chunk was a fresh mapping from malloc each time).
-      thread_local std::vector<T> values;
-      thread_local std::vector<Bytef> shuffled;
-      values.assign(elements, T{});
-      detail::ValueRange chunk_range;
       std::size_t non_zero = 0;
-      grid.for_each_row(grid.origin(first + k), [&](hsize_t from, hsize_t to, hsize_t width) {
-        for (hsize_t x = 0; x < width; ++x) non_zero += (values[to + x] = data[from + x]) != T{};
-        detail::merge(chunk_range, detail::value_range(data + from, width));
-      });
-      ranges[static_cast<std::size_t>(k)] = chunk_range;
-      if (non_zero == 0) return;  // left unallocated: read back as the fill value 0
+      const T* values = chunk_values(first + k, ranges[static_cast<std::size_t>(k)], non_zero);
+      if (!values || non_zero == 0) return;  // left unallocated: read back as the fill value 0
+      thread_local std::vector<Bytef> shuffled;  // per thread, not per chunk
       shuffled.resize(elements * sizeof(T));
-      shuffle(reinterpret_cast<const Bytef*>(values.data()), elements, sizeof(T), shuffled.data());
+      shuffle(reinterpret_cast<const Bytef*>(values), elements, sizeof(T), shuffled.data());
       if (!deflate_chunk(shuffled, elements, sizeof(T), non_zero, out)) failed = true;
     });
     if (failed) return std::nullopt;
@@ -390,6 +383,44 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
     }
   }
   return range;
+}
+
+/// write_compressed_chunks of a dense row-major image: each chunk gathered into per-thread
+/// scratch (its range and non-zero count taken as it is copied).
+template <class T>
+std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* data, const ChunkGrid& grid) {
+  return write_compressed_chunks<T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
+    // A fresh 128 KiB buffer per chunk was a fresh mapping from malloc each time.
+    thread_local std::vector<T> values;
+    values.assign(grid.elements(), T{});
+    range = {};
+    grid.for_each_row(grid.origin(c), [&](hsize_t from, hsize_t to, hsize_t width) {
+      for (hsize_t x = 0; x < width; ++x) non_zero += (values[to + x] = data[from + x]) != T{};
+      detail::merge(range, detail::value_range(data + from, width));
+    });
+    return static_cast<const T*>(values.data());
+  });
+}
+
+/// write_compressed_chunks of a ChunkedImage: its stored chunks are compressed in place, its
+/// absent ones are zeros.
+template <class T>
+std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkedImage<T>& image, const ChunkGrid& grid) {
+  return write_compressed_chunks<T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
+    const T* values = image.chunk(c);
+    range = {};
+    if (!values) {
+      const T zero{};
+      range = detail::value_range(&zero, 1);
+      return values;
+    }
+    // Beyond the extent an edge chunk holds zeros (never written): counted, not in the range.
+    for (std::size_t i = 0; i < grid.elements(); ++i) non_zero += values[i] != T{};
+    grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
+      detail::merge(range, detail::value_range(values + from, width));
+    });
+    return values;
+  });
 }
 
 }  // namespace
@@ -603,10 +634,16 @@ Writer::~Writer() {
   }
 }
 
+namespace {
+/// Creates dataset `path` of the layout `schema` for values of T and `shape` (with its groups),
+/// chunked with shuffle + deflate when the layout compresses it (a non-empty 3-D image). Throws
+/// std::logic_error for a path that is not in the layout, a wrong type or rank (a programming
+/// error); nullopt handle when HDF5 fails. `chunk` receives the chunk shape (zeros: not chunked).
 template <class T>
-void Writer::write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape) {
-  const DatasetSpec* spec = impl_->schema->find(path);
-  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
+Handle create_dataset(hid_t file, const FileSchema& schema, FileKind kind, const std::string& path,
+                      const std::vector<std::size_t>& shape, std::array<hsize_t, 3>& chunk, bool& groups_ok) {
+  const DatasetSpec* spec = schema.find(path);
+  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} must be written as {}, not {}", path, to_string(spec->dtype),
                                        to_string(dtype_for<T>())));
@@ -614,40 +651,79 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
     throw std::logic_error(fmt::format("{} has rank {}, not {}", path, spec->shape.size(), shape.size()));
   std::size_t count = 1;
   for (std::size_t s : shape) count *= s;
-  if (count != data.size())
-    throw std::logic_error(fmt::format("{}: {} values for a shape of {} elements", path, data.size(), count));
-
-  std::vector<hsize_t> dims(shape.begin(), shape.end());
+  const std::vector<hsize_t> dims(shape.begin(), shape.end());
   Handle space(dims.empty() ? H5Screate(H5S_SCALAR)
                             : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
                H5Sclose);
-  if (!create_parent_groups(impl_->file.get(), path)) impl_->io_fail("cannot create the groups of " + path);
+  groups_ok = create_parent_groups(file, path);
+  if (!groups_ok) return Handle();
   Handle dcpl = untimed(H5P_DATASET_CREATE);
-  const bool nonempty = count > 0;
-  const bool chunked = spec->compress && dims.size() == 3 && nonempty;
-  std::array<hsize_t, 3> chunk{};
-  if (chunked) {
-    for (std::size_t a = 0; a < 3; ++a) chunk[a] = std::min(dims[a], detail::kImageChunk[a]);
+  chunk = {0, 0, 0};
+  if (spec->compress && dims.size() == 3 && count > 0) {
+    const ChunkLayout layout({static_cast<std::int64_t>(dims[0]), static_cast<std::int64_t>(dims[1]),
+                              static_cast<std::int64_t>(dims[2])});
+    for (std::size_t a = 0; a < 3; ++a) chunk[a] = static_cast<hsize_t>(layout.chunk[a]);
     H5Pset_chunk(dcpl.get(), 3, chunk.data());
     H5Pset_shuffle(dcpl.get());
     H5Pset_deflate(dcpl.get(), kDeflateLevel);
   }
-  const hid_t type = detail::native_type(spec->dtype);
-  Handle ds(H5Dcreate2(impl_->file.get(), path.c_str(), type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
-            H5Dclose);
+  return Handle(H5Dcreate2(file, path.c_str(), detail::native_type(spec->dtype), space.get(), H5P_DEFAULT, dcpl.get(),
+                           H5P_DEFAULT),
+                H5Dclose);
+}
+}  // namespace
+
+template <class T>
+void Writer::write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape) {
+  std::size_t count = 1;
+  for (std::size_t s : shape) count *= s;
+  if (count != data.size())
+    throw std::logic_error(fmt::format("{}: {} values for a shape of {} elements", path, data.size(), count));
+  std::array<hsize_t, 3> chunk{};
+  bool groups_ok = true;
+  Handle ds = create_dataset<T>(impl_->file.get(), *impl_->schema, impl_->kind, path, shape, chunk, groups_ok);
+  if (!groups_ok) impl_->io_fail("cannot create the groups of " + path);
   if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
   // The file holds exactly these values (memory and file type are the same native type): their
   // range is what commit() checks.
-  if (chunked) {
-    const auto range = write_compressed_chunks(ds.get(), data.data(), ChunkGrid({dims[0], dims[1], dims[2]}, chunk));
+  if (chunk[0] > 0) {
+    const auto range = write_compressed_chunks(ds.get(), data.data(),
+                                               ChunkGrid({hsize_t(shape[0]), hsize_t(shape[1]), hsize_t(shape[2])}, chunk));
     if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
     impl_->ranges[path] = *range;
     return;
   }
-  if (nonempty && H5Dwrite(ds.get(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
+  if (count > 0 && H5Dwrite(ds.get(), detail::native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
     impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
   impl_->ranges[path] = detail::value_range(data.data(), data.size());
 }
+
+template <class T>
+void Writer::write(const std::string& path, const ChunkedImage<T>& image) {
+  const auto& n = image.shape();
+  const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
+                                          static_cast<std::size_t>(n[2])};
+  std::array<hsize_t, 3> chunk{};
+  bool groups_ok = true;
+  Handle ds = create_dataset<T>(impl_->file.get(), *impl_->schema, impl_->kind, path, shape, chunk, groups_ok);
+  if (!groups_ok) impl_->io_fail("cannot create the groups of " + path);
+  if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
+  if (chunk[0] == 0) {  // not a compressed image in the layout (or empty): written dense
+    const std::vector<T> dense = image.to_dense();
+    if (!dense.empty() && H5Dwrite(ds.get(), detail::native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, dense.data()) < 0)
+      impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+    impl_->ranges[path] = detail::value_range(dense.data(), dense.size());
+    return;
+  }
+  const auto range = write_compressed_chunks(ds.get(), image, ChunkGrid({hsize_t(n[0]), hsize_t(n[1]), hsize_t(n[2])}, chunk));
+  if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+  impl_->ranges[path] = *range;
+}
+
+template void Writer::write(const std::string&, const ChunkedImage<std::uint32_t>&);
+template void Writer::write(const std::string&, const ChunkedImage<std::uint16_t>&);
+template void Writer::write(const std::string&, const ChunkedImage<std::uint8_t>&);
+template void Writer::write(const std::string&, const ChunkedImage<float>&);
 
 template void Writer::write(const std::string&, const std::vector<double>&, const std::vector<std::size_t>&);
 template void Writer::write(const std::string&, const std::vector<float>&, const std::vector<std::size_t>&);

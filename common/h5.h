@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "common/chunked_image.h"
 #include "common/schema.h"
 #include "common/solver_summary.h"
 
@@ -54,6 +55,11 @@ class Writer {
   /// path that is not in the layout or a wrong type (a programming error).
   template <class T>
   void write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape);
+  /// Writes a 3-D image dataset ([z][y][x]) from its stored chunks (common/chunked_image.h): they
+  /// are compressed in place and its absent chunks are left unallocated, read as 0. The file is
+  /// the one write(path, image.to_dense(), shape) would give. Same checks as above.
+  template <class T>
+  void write(const std::string& path, const ChunkedImage<T>& image);
   template <class T>
   void write(const std::string& path, const Array<T>& a) {
     write(path, a.data, a.shape);

@@ -19,6 +19,7 @@
 #include <variant>
 #include <vector>
 
+#include "common/chunked_image.h"
 #include "common/schema.h"
 
 namespace filogen::h5::detail {
@@ -121,8 +122,9 @@ ValueRange value_range(const T* v, std::size_t n) {
 void merge(ValueRange& into, const ValueRange& block);
 
 /// The chunk of the compressed images (the compress = true datasets, [z][y][x]) that Writer
-/// writes, clamped to the dataset's extent.
-constexpr std::array<hsize_t, 3> kImageChunk = {8, 64, 64};
+/// writes, clamped to the dataset's extent (common/chunked_image.h: ChunkLayout).
+constexpr std::array<hsize_t, 3> kImageChunk = {hsize_t(kImageChunkZyx[0]), hsize_t(kImageChunkZyx[1]),
+                                                hsize_t(kImageChunkZyx[2])};
 
 /// Reads the whole of a chunked 3-D dataset whose filters are exactly shuffle then deflate (the
 /// images Writer writes, and the same pipeline written by HDF5's own filters, h5py or a user's

@@ -50,18 +50,43 @@ Grid follow_field_of_view(const Grid& previous, Vec3 centroid) {
   return g;
 }
 
-std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
-                                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
-                                       FrameStats& stats, int threads) {
-  std::vector<std::uint16_t> labels = zeroed_vector<std::uint16_t>(static_cast<std::size_t>(grid.size()));
-  stats.body_voxels = 0;
+namespace {
+/// The voxel (x, y, z) of full-grid index `v`.
+std::array<std::int64_t, 3> voxel_coordinates(std::int64_t v, const Grid& g) {
+  return {v % g.n[0], (v / g.n[0]) % g.n[1], v / (g.n[0] * g.n[1])};
+}
+}  // namespace
+
+LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
+                       int threads) {
+  const ChunkLayout layout = image_layout(grid);
+  std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
   const Grid& box = body.box;
-  parallel_for(box.n[2], threads, [&](std::int64_t iz) {
-    for (std::int64_t iy = 0; iy < box.n[1]; ++iy)
-      for (std::int64_t ix = 0; ix < box.n[0]; ++ix)
-        if (body.tet[static_cast<std::size_t>(box.index(ix, iy, iz))] >= 0)
-          labels[static_cast<std::size_t>(grid.index(ix + body.offset[0], iy + body.offset[1], iz + body.offset[2]))] = kBodyLabel;
-  });
+  const auto& o = body.offset;
+  if (box.size() > 0)
+    layout.mark_box({o[2], o[1], o[0]}, {o[2] + box.n[2] - 1, o[1] + box.n[1] - 1, o[0] + box.n[0] - 1}, stored);
+  for (const auto& voxels : branch_voxels)
+    for (std::int64_t v : voxels) {
+      const auto [ix, iy, iz] = voxel_coordinates(v, grid);
+      stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
+    }
+  LabelImage labels(layout.shape, stored);
+  // The body, by layers of chunks along z: each chunk is written by one worker.
+  if (box.size() > 0) {
+    const std::int64_t first_layer = o[2] >> layout.shift[0], last_layer = (o[2] + box.n[2] - 1) >> layout.shift[0];
+    parallel_for(last_layer - first_layer + 1, threads, [&](std::int64_t k) {
+      const std::int64_t layer = first_layer + k;
+      const std::int64_t z0 = std::max(o[2], layer * layout.chunk[0]);
+      const std::int64_t z1 = std::min(o[2] + box.n[2], (layer + 1) * layout.chunk[0]);
+      for (std::int64_t iz = z0; iz < z1; ++iz)
+        for (std::int64_t iy = 0; iy < box.n[1]; ++iy) {
+          const std::int32_t* tet = body.tet.data() + box.index(0, iy, iz - o[2]);
+          for (std::int64_t ix = 0; ix < box.n[0]; ++ix)
+            if (tet[ix] >= 0) *labels.find(iz, iy + o[1], ix + o[0]) = kBodyLabel;
+        }
+    });
+  }
   stats.body_voxels = body.inside;
   std::vector<std::size_t> order(branches.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
@@ -69,7 +94,8 @@ std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector
   stats.filopodium_voxels = stats.overlap_voxels = 0;
   for (std::size_t b : order)
     for (std::int64_t v : branch_voxels[b]) {
-      auto& l = labels[static_cast<std::size_t>(v)];
+      const auto [ix, iy, iz] = voxel_coordinates(v, grid);
+      std::uint16_t& l = *labels.find(iz, iy, ix);
       if (l == 0) {
         l = branches[b].label;
         ++stats.filopodium_voxels;
@@ -80,14 +106,42 @@ std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector
   return labels;
 }
 
-std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
-                                          const std::vector<float>& filopodium_positions, const Grid& grid,
-                                          const std::vector<std::uint16_t>& labels, FrameStats& stats, int threads) {
-  std::vector<std::uint32_t> counts = zeroed_vector<std::uint32_t>(static_cast<std::size_t>(grid.size()));
+PhantomImage phantom_counts(const std::vector<float>& body_positions, const TetMesh& mesh,
+                            const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
+                            FrameStats& stats, int threads) {
+  const ChunkLayout layout = image_layout(grid);
+  // The chunks: those meeting a tetrahedron's bounding box, one voxel wider (the carriers'
+  // barycentric tolerance of 1e-4 and the positions' float rounding), and those of the
+  // filopodium particles.
+  std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
+    std::array<std::int64_t, 3> lo{}, hi{};  // (z, y, x)
+    for (int a = 0; a < 3; ++a) {
+      double low = 1e300, high = -1e300;
+      for (std::int32_t v : mesh.tets[t]) {
+        const double c = grid.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
+        low = std::min(low, c);
+        high = std::max(high, c);
+      }
+      const auto axis = static_cast<std::size_t>(2 - a);
+      lo[axis] = static_cast<std::int64_t>(std::floor(std::max(low, -2.0) + 0.5)) - 1;
+      hi[axis] = static_cast<std::int64_t>(std::floor(std::min(high, static_cast<double>(grid.n[static_cast<std::size_t>(a)]) + 1.0) + 0.5)) + 1;
+    }
+    layout.mark_box(lo, hi, stored);
+  }
+  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
+    const std::int64_t v =
+        grid.voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]});
+    if (v < 0) continue;
+    const auto [ix, iy, iz] = voxel_coordinates(v, grid);
+    stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
+  }
+  PhantomImage counts(layout.shape, stored);
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
   // Blocks of particles in parallel; integer increments commute, so the counts do not depend on
   // the thread count or schedule.
   constexpr std::int64_t kBlock = 1 << 16;
+  std::atomic<bool> unstored{false};
   auto bin = [&](const std::vector<float>& pos, bool body) {
     const auto n = static_cast<std::int64_t>(pos.size() / 3);
     const std::int64_t blocks = (n + kBlock - 1) / kBlock;
@@ -97,17 +151,25 @@ std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positio
       // copied to this worker (read through the caller's frame it bounced between the cores).
       std::int64_t block_clipped = 0, block_stray = 0;
       const float* p = pos.data();
-      std::uint32_t* count = counts.data();
-      const std::uint16_t* label = labels.data();
       for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
         const auto u = static_cast<std::size_t>(3 * i);
-        const std::int64_t v = grid.voxel_of({p[u], p[u + 1], p[u + 2]});
-        if (v < 0) {
+        std::int64_t c[3];
+        bool inside = true;
+        for (int a = 0; a < 3; ++a) {
+          c[a] = static_cast<std::int64_t>(std::floor(grid.coord({p[u], p[u + 1], p[u + 2]}, a) + 0.5));
+          inside &= c[a] >= 0 && c[a] < grid.n[static_cast<std::size_t>(a)];
+        }
+        if (!inside) {
           ++block_clipped;
           continue;
         }
-        std::atomic_ref<std::uint32_t>(count[static_cast<std::size_t>(v)]).fetch_add(1, std::memory_order_relaxed);
-        if (body && label[static_cast<std::size_t>(v)] != kBodyLabel) ++block_stray;
+        std::uint32_t* count = counts.find(c[2], c[1], c[0]);
+        if (!count) {
+          unstored = true;
+          continue;
+        }
+        std::atomic_ref<std::uint32_t>(*count).fetch_add(1, std::memory_order_relaxed);
+        if (body && labels.value(c[2], c[1], c[0]) != kBodyLabel) ++block_stray;
       }
       clipped[static_cast<std::size_t>(b)] = block_clipped;
       stray[static_cast<std::size_t>(b)] = block_stray;
@@ -119,6 +181,9 @@ std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positio
   };
   bin(body_positions, true);
   bin(filopodium_positions, false);
+  if (unstored)
+    throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "
+                           "mesh it was moved with");
   return counts;
 }
 

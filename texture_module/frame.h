@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/chunked_image.h"
 #include "common/params.h"
 #include "texture_module/body.h"
 #include "texture_module/filopodia.h"
@@ -42,22 +43,32 @@ struct FrameStats {
   std::int64_t body_particles_outside_mask = 0;  ///< body particles in a voxel not in M_b
 };
 
+/// The images of a step on the grid's voxels, [z][y][x] in the chunks texture.h5 stores them in
+/// (common/chunked_image.h): only chunks where the body or a filopodium can put a value exist.
+using LabelImage = ChunkedImage<std::uint16_t>;
+using PhantomImage = ChunkedImage<std::uint32_t>;
+/// The chunk layout of `grid`'s images (shape n_z × n_y × n_x).
+inline ChunkLayout image_layout(const Grid& grid) { return ChunkLayout({grid.n[2], grid.n[1], grid.n[0]}); }
+
 /// The label image: the weighted sum of the mutually disjoint masks M_b and M_φ with their labels
 /// (II-C3). The masks overlap where a branch starts inside the body or inside its mother branch,
 /// or where two filopodia cross; they are made disjoint by priority: the body first, then the
 /// branches in increasing label (so a mother branch keeps the voxels a side branch shares with
 /// it, because a side branch's id j is larger than its mother's, and of two crossing filopodia
 /// the one with the smaller k). `branch_voxels[b]` are the sorted voxels of branches[b]'s M_φ.
-std::vector<std::uint16_t> label_image(const BodyRaster& body, const std::vector<Branch>& branches,
-                                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid,
-                                       FrameStats& stats, int threads);
+/// Chunks are stored where the body's raster box or a branch voxel is.
+LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
+                       int threads);
 
 /// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
 /// result does not depend on `threads`). Also counts particles outside the grid and
-/// body particles whose voxel is not in M_b (labels non-null).
-std::vector<std::uint32_t> phantom_counts(const std::vector<float>& body_positions,
-                                          const std::vector<float>& filopodium_positions, const Grid& grid,
-                                          const std::vector<std::uint16_t>& labels, FrameStats& stats, int threads);
+/// body particles whose voxel is not in M_b (not labelled kBodyLabel). Chunks are stored where a
+/// tetrahedron of `mesh` (the mesh the body particles lie in, each a convex combination of its
+/// tetrahedron's vertices) or a filopodium particle reaches.
+PhantomImage phantom_counts(const std::vector<float>& body_positions, const TetMesh& mesh,
+                            const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
+                            FrameStats& stats, int threads);
 
 }  // namespace filogen::texture

@@ -19,8 +19,8 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 using clock = std::chrono::steady_clock;
 
 /// Filopodium particles and masks of the current step, composed with the body into the images.
-void finish_frame(TextureFrame& f, const BodyRaster& raster, const std::vector<Branch>& branches, const Params& p,
-                  int threads) {
+void finish_frame(TextureFrame& f, const TetMesh& mesh, const BodyRaster& raster, const std::vector<Branch>& branches,
+                  const Params& p, int threads) {
   auto t0 = clock::now();
   const auto seed = static_cast<std::uint64_t>(p.run.seed);
   std::vector<std::vector<std::int64_t>> voxels(branches.size());
@@ -40,7 +40,7 @@ void finish_frame(TextureFrame& f, const BodyRaster& raster, const std::vector<B
   f.times.filopodia = seconds_since(t0);
   t0 = clock::now();
   f.labels = label_image(raster, branches, voxels, f.grid, f.stats, threads);
-  f.phantom = phantom_counts(f.body.position, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
+  f.phantom = phantom_counts(f.body.position, mesh, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
   f.times.compose = seconds_since(t0);
 }
 
@@ -68,7 +68,7 @@ TextureFrame initialize_texture(const TetMesh& mesh, const std::vector<Branch>& 
   f.body = seed_body_particles(mesh, face_neighbours(mesh), raster, image, p.texture.quantization, seed, threads,
                                f.seeding);
   f.times.body_particles = seconds_since(t0);
-  finish_frame(f, raster, branches, p, threads);
+  finish_frame(f, mesh, raster, branches, p, threads);
   return f;
 }
 
@@ -83,7 +83,7 @@ TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const s
   t0 = clock::now();
   const BodyRaster raster = rasterize_tetrahedra(next, f.grid, threads);
   f.times.rasterize_body = seconds_since(t0);
-  finish_frame(f, raster, branches, p, threads);
+  finish_frame(f, next, raster, branches, p, threads);
   return f;
 }
 
@@ -149,15 +149,13 @@ void write_texture(const std::filesystem::path& out, const h5::Provenance& prove
                    const std::optional<std::filesystem::path>& carriers_in) {
   const Grid& g = f.grid;
   h5::Writer w(out, FileKind::texture, provenance);
-  const std::vector<std::size_t> shape = {static_cast<std::size_t>(g.n[2]), static_cast<std::size_t>(g.n[1]),
-                                          static_cast<std::size_t>(g.n[0])};
   const std::vector<double> vs = {g.voxel_um, g.voxel_um, g.voxel_um};
   const std::vector<double> origin = {g.origin_um.z, g.origin_um.y, g.origin_um.x};
-  w.write("/phantom", f.phantom, shape);
+  w.write("/phantom", f.phantom);
   w.write_attribute("/phantom", "voxel_size_um", vs);
   w.write_attribute("/phantom", "origin_um", origin);
   w.write_attribute("/phantom", "quantization", {quantization});
-  w.write("/labels", f.labels, shape);
+  w.write("/labels", f.labels);
   w.write_attribute("/labels", "voxel_size_um", vs);
   w.write_attribute("/labels", "origin_um", origin);
   const std::size_t nb = f.body.size(), nf = f.filopodium_labels.size();

@@ -41,8 +41,8 @@ struct TextureFrame {
   BodyParticles body;
   std::vector<float> filopodium_positions;     ///< [n][3] µm
   std::vector<std::uint16_t> filopodium_labels;  ///< [n]
-  std::vector<std::uint32_t> phantom;          ///< [nz][ny][nx] particle counts
-  std::vector<std::uint16_t> labels;           ///< [nz][ny][nx]
+  PhantomImage phantom;  ///< [nz][ny][nx] particle counts
+  LabelImage labels;     ///< [nz][ny][nx]
   FrameStats stats;
   SeedingStats seeding;      ///< step 0
   AdvectionStats advection;  ///< later steps

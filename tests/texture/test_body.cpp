@@ -138,7 +138,7 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
     }
   // The phantom holds every particle: Σ counts = n.
   std::int64_t total = 0;
-  for (auto c : f.phantom) total += c;
+  for (auto c : f.phantom.to_dense()) total += c;
   EXPECT_EQ(total, expected);
   EXPECT_EQ(f.stats.clipped_particles, 0);
   // Cortex brighter than the inside (Eq. 12 with boundary_intensity > inner_intensity).
@@ -283,9 +283,9 @@ TEST(Coherence, BodyTextureStaysCorrelatedUnderASmallDeformation) {
   ASSERT_LT(norm(f1.grid.origin_um - grid0.origin_um), 1e-9);
   const TextureFrame other = initialize_texture(ellipsoid(), {}, test_params(99), 2);
   ASSERT_EQ(other.grid.n, grid0.n);
-  const auto b0 = blurred(phantom0, grid0, 1.0);
-  const double coherent = ncc(b0, blurred(f1.phantom, grid0, 1.0), interior);
-  const double redrawn = ncc(b0, blurred(other.phantom, grid0, 1.0), interior);
+  const auto b0 = blurred(phantom0.to_dense(), grid0, 1.0);
+  const double coherent = ncc(b0, blurred(f1.phantom.to_dense(), grid0, 1.0), interior);
+  const double redrawn = ncc(b0, blurred(other.phantom.to_dense(), grid0, 1.0), interior);
   std::printf("interior NCC at sigma = 1 voxel: advected %.3f, redrawn %.3f\n", coherent, redrawn);
   EXPECT_GT(coherent, kCoherent);
   EXPECT_LT(std::abs(redrawn), kRedrawn);

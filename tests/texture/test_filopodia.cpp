@@ -156,20 +156,21 @@ TEST(Labels, DisjointAndConsistentWithTheGeometry) {
   const auto branches = read_branches(h5::Reader(dir / "d.h5", FileKind::deformation), "d.h5");
   const TextureFrame f = initialize_texture(body, branches, p, 2);
   const BodyRaster raster = rasterize_tetrahedra(body, f.grid, 1);
-  std::set<std::uint16_t> values(f.labels.begin(), f.labels.end());
+  const std::vector<std::uint16_t> labels = f.labels.to_dense();
+  std::set<std::uint16_t> values(labels.begin(), labels.end());
   EXPECT_EQ(values, (std::set<std::uint16_t>{0, 50, 300, 301}));
   std::vector<std::vector<std::int64_t>> vox;
   for (const auto& b : branches) vox.push_back(rasterize_surface(branch_surface(b, f.grid.voxel_um), f.grid));
   std::map<std::uint16_t, std::int64_t> count;
-  for (auto l : f.labels) ++count[l];
+  for (auto l : labels) ++count[l];
   EXPECT_EQ(count[50], raster.inside);
   std::int64_t overlap = 0;
-  for (std::size_t i = 0; i < f.labels.size(); ++i) {
+  for (std::size_t i = 0; i < labels.size(); ++i) {
     const bool in_body = raster.tet_of(static_cast<std::int64_t>(i), f.grid) >= 0;
     const bool in_mother = std::binary_search(vox[0].begin(), vox[0].end(), static_cast<std::int64_t>(i));
     const bool in_side = std::binary_search(vox[1].begin(), vox[1].end(), static_cast<std::int64_t>(i));
     const std::uint16_t expected = in_body ? 50 : in_mother ? 300 : in_side ? 301 : 0;
-    ASSERT_EQ(f.labels[i], expected) << i;
+    ASSERT_EQ(labels[i], expected) << i;
     overlap += (in_body + in_mother + in_side) > 1 ? (in_body + in_mother + in_side) - 1 : 0;
   }
   EXPECT_GT(overlap, 0);  // the scene does exercise the overlap rule
@@ -183,6 +184,6 @@ TEST(Labels, DisjointAndConsistentWithTheGeometry) {
   EXPECT_EQ(one.filopodium_positions, f.filopodium_positions);
   // The phantom holds the filopodium particles too, each in a voxel labelled by a branch or body.
   std::int64_t in_phantom = 0;
-  for (auto c : f.phantom) in_phantom += c;
+  for (auto c : f.phantom.to_dense()) in_phantom += c;
   EXPECT_EQ(in_phantom, static_cast<std::int64_t>(f.body.size() + f.filopodium_labels.size()));
 }

@@ -844,6 +844,53 @@ TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
   EXPECT_EQ(image_read_by_hdf5(file), image);
 }
 
+TEST(H5Writer, ChunkedImageWritesTheFileOfItsDenseImageWithoutItsAbsentChunks) {
+  // The image of ChunkedImage reads back (by our reader and by HDF5's own filters) as the dense
+  // one; its absent chunks and its stored chunks of zeros are not allocated in the file.
+  TempDir dir;
+  const std::array<std::int64_t, 3> shape = {19, 130, 70};
+  const ChunkLayout layout(shape);
+  std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
+  layout.mark_box({3, 10, 5}, {12, 80, 66}, stored);
+  ChunkedImage<std::uint16_t> image(shape, stored);
+  std::vector<std::uint16_t> dense(static_cast<std::size_t>(image.size()), 0);
+  std::uint64_t x = 99;
+  for (std::int64_t z = 3; z <= 12; ++z)
+    for (std::int64_t y = 10; y <= 80; ++y)
+      for (std::int64_t i = 5; i <= 66; ++i) {
+        x = x * 6364136223846793005ull + 1442695040888963407ull;
+        if ((x >> 61) != 0 || (z >= 8 && y >= 64)) continue;  // one stored chunk stays zero
+        const auto v = static_cast<std::uint16_t>(1 + ((x >> 33) % 300));
+        *image.find(z, y, i) = v;
+        dense[static_cast<std::size_t>((z * shape[1] + y) * shape[2] + i)] = v;
+      }
+  const std::vector<std::size_t> dims = {19, 130, 70};
+  for (const bool chunked : {true, false}) {
+    const fs::path file = dir.path() / (chunked ? "chunked.h5" : "dense.h5");
+    h5::Writer w(file, FileKind::image, test_provenance());
+    if (chunked) w.write("/image", image);
+    else w.write<std::uint16_t>("/image", dense, dims);
+    w.write_attribute("/image", "voxel_size_um", {1.0, 0.126, 0.126});
+    w.write_attribute("/image", "origin_um", {0.0, 0.0, 0.0});
+    w.commit();
+  }
+  for (const char* name : {"chunked.h5", "dense.h5"}) {
+    EXPECT_EQ(h5::Reader(dir.path() / name, FileKind::image).read<std::uint16_t>("/image").data, dense) << name;
+    EXPECT_EQ(image_read_by_hdf5(dir.path() / name), dense) << name;
+  }
+  auto allocated = [](const fs::path& file) {
+    const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    const hid_t ds = H5Dopen2(f, "/image", H5P_DEFAULT);
+    hsize_t n = 0;
+    H5Dget_num_chunks(ds, H5S_ALL, &n);
+    H5Dclose(ds);
+    H5Fclose(f);
+    return n;
+  };
+  EXPECT_EQ(allocated(dir.path() / "chunked.h5"), allocated(dir.path() / "dense.h5"));
+  EXPECT_LT(allocated(dir.path() / "chunked.h5"), static_cast<hsize_t>(image.stored_chunks()));
+}
+
 TEST(Validate, SolverAttributeOfTheWrongType) {
   // A /solver group whose residual is a string (a foreign or damaged file) must be rejected with
   // a message, not read as a number.
