@@ -182,7 +182,8 @@ int main(int argc, char** argv) {
       sum_compute += compute, sum_write += write, sum_read += read, sum_validate += validate;
       totals.push_back(compute + write + read);
       computes.push_back(compute);
-      fmt::print("  step {}: compute {:.3f} s (advect {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images {:.3f}), "
+      fmt::print("  step {}: compute {:.3f} s (inverted check {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images with "
+                 "the advection {:.3f}), "
                  "write {:.3f} s, read back {:.3f} s (validate_file alone: {:.3f} s); {} filopodium "
                  "particles, {} clipped, {} inverted tetrahedra\n",
                  s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
@@ -205,11 +206,12 @@ int main(int argc, char** argv) {
                preset.paper_s / per_step, preset.paper_s * steps / sum_compute, sum_validate / steps);
     fmt::print("  median step: {:.3f} s in all ({:.0f}× faster than Table II), compute {:.3f} s ({:.0f}×)\n",
                median(totals), preset.paper_s / median(totals), median(computes), preset.paper_s / median(computes));
-    fmt::print("  bytes per particle: body {} B in memory (position 12 + tetrahedron 4 + barycentric 16), {} B in "
+    fmt::print("  bytes per particle: body {} B in memory (tetrahedron 4 + barycentric 16; positions are computed "
+               "as the phantom bins them, never stored), {} B in "
                "step 0's file (the carriers: tetrahedron + barycentric) and 0 B in later ones (links to step 0's), "
                "filopodium {} B (position 12 + label 2); texture.h5 of step 0 {:.1f} MB, of a later step {:.2f} MB "
                "= {:.2f} B per particle with the compressed images\n",
-               3 * sizeof(float) + sizeof(std::int32_t) + 4 * sizeof(float), sizeof(std::int32_t) + 4 * sizeof(float),
+               sizeof(std::int32_t) + 4 * sizeof(float), sizeof(std::int32_t) + 4 * sizeof(float),
                3 * sizeof(float) + sizeof(std::uint16_t), step0_bytes / 1e6, file_bytes / 1e6,
                static_cast<double>(file_bytes) / (nb + nf));
     // The module itself, as the supervisor runs it (one invocation per step; here in process).

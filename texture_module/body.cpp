@@ -52,8 +52,7 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
   parallel_for(box.n[2], threads, [&](std::int64_t iz) {
     BodyParticles& out = slices[static_cast<std::size_t>(iz)];
     Rng rng(seed, "texture-body", 0, static_cast<std::uint64_t>(iz + raster.offset[2]));
-    auto push = [&](Vec3 p, std::int32_t t, const std::array<double, 4>& l) {
-      out.position.insert(out.position.end(), {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)});
+    auto push = [&](std::int32_t t, const std::array<double, 4>& l) {
       out.tet.push_back(t);
       // Clamp rounding noise (|λ| < 1e-12 below 0) and renormalise.
       std::array<double, 4> c;
@@ -75,12 +74,12 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
             std::array<double, 4> l;
             const std::int32_t t = locate(mesh, neighbours, home, p, l);
             if (t >= 0) {
-              push(p, t, l);
+              push(t, l);
               placed = true;
             }
           }
           if (!placed) {
-            push(c, home, mesh.barycentric(static_cast<std::size_t>(home), c));
+            push(home, mesh.barycentric(static_cast<std::size_t>(home), c));
             ++at_centre[static_cast<std::size_t>(iz)];
           }
         }
@@ -89,11 +88,9 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
   BodyParticles all;
   std::size_t n = 0;
   for (const auto& s : slices) n += s.size();
-  reserve_huge(all.position, 3 * n);
   reserve_huge(all.tet, n);
   reserve_huge(all.barycentric, 4 * n);
   for (auto& s : slices) {
-    all.position.insert(all.position.end(), s.position.begin(), s.position.end());
     all.tet.insert(all.tet.end(), s.tet.begin(), s.tet.end());
     all.barycentric.insert(all.barycentric.end(), s.barycentric.begin(), s.barycentric.end());
   }
@@ -103,44 +100,37 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
   return all;
 }
 
-void advect_body_particles(BodyParticles& particles, const TetMesh& next, int threads, AdvectionStats& stats) {
+std::vector<float> particle_positions(const BodyParticles& particles, const TetMesh& mesh, int threads) {
+  std::vector<float> out(3 * particles.size());
+  parallel_for(static_cast<std::int64_t>(particles.size()), threads, [&](std::int64_t i) {
+    const auto u = static_cast<std::size_t>(i);
+    const auto p = particle_position(particles, u, mesh);
+    std::copy(p.begin(), p.end(), out.begin() + static_cast<std::ptrdiff_t>(3 * u));
+  });
+  return out;
+}
+
+AdvectionStats advection_stats(const BodyParticles& particles, const TetMesh& next, int threads) {
+  AdvectionStats stats;
   std::vector<std::uint8_t> inverted(next.tets.size());
-  stats.inverted_tetrahedra = 0;
   for (std::size_t t = 0; t < next.tets.size(); ++t) {
     inverted[t] = next.signed_volume(t) <= 0.0;
     stats.inverted_tetrahedra += inverted[t];
   }
+  if (stats.inverted_tetrahedra == 0) return stats;  // no particle to count
   const auto n = static_cast<std::int64_t>(particles.size());
-  if (particles.position.capacity() < static_cast<std::size_t>(3 * n)) {  // fresh: faults on all threads
-    particles.position.reserve(static_cast<std::size_t>(3 * n));
-    touch_pages_in_parallel(particles.position.data(), static_cast<std::size_t>(3 * n) * sizeof(float));
-  }
-  particles.position.resize(static_cast<std::size_t>(3 * n));
   constexpr std::int64_t kBlock = 65536;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> in_inverted(static_cast<std::size_t>(blocks), 0);
   parallel_for(blocks, threads, [&](std::int64_t b) {
-    // Counted in a local: neighbouring blocks' entries of in_inverted share a cache line, and
-    // incrementing them in the loop made the two threads slower than one.
+    // Counted in a local: neighbouring blocks' entries of in_inverted share a cache line.
     std::int64_t count = 0;
-    const std::int32_t* tet = particles.tet.data();
-    const float* barycentric = particles.barycentric.data();
-    float* position = particles.position.data();
-    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
-      const auto u = static_cast<std::size_t>(i);
-      const auto t = static_cast<std::size_t>(tet[u]);
-      std::array<double, 4> l;
-      for (std::size_t k = 0; k < 4; ++k) l[k] = barycentric[4 * u + k];
-      const Vec3 p = next.point(t, l);
-      position[3 * u] = static_cast<float>(p.x);
-      position[3 * u + 1] = static_cast<float>(p.y);
-      position[3 * u + 2] = static_cast<float>(p.z);
-      count += inverted[t];
-    }
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i)
+      count += inverted[static_cast<std::size_t>(particles.tet[static_cast<std::size_t>(i)])];
     in_inverted[static_cast<std::size_t>(b)] = count;
   });
-  stats.particles_in_inverted = 0;
   for (std::int64_t c : in_inverted) stats.particles_in_inverted += c;
+  return stats;
 }
 
 double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next) {

@@ -15,16 +15,26 @@
 namespace filogen::texture {
 
 /// Body particles, each carried by one tetrahedron at fixed barycentric coordinates. The position
-/// is always Σ λ_i v_i of the current mesh, so an advection step costs O(particles) and follows the
-/// piecewise-affine interpolation of the deformation exactly. The carriers (tet, barycentric) never
-/// change after seeding, so only step 0's texture.h5 stores them (schemas/texture.toml); the
-/// positions are recomputed from each step's mesh and not stored.
+/// is always Σ λ_i v_i of the current mesh (particle_position), so an advection step costs
+/// O(particles) and follows the piecewise-affine interpolation of the deformation exactly. The
+/// carriers (tet, barycentric) never change after seeding, so only step 0's texture.h5 stores them
+/// (schemas/texture.toml); positions are not stored, in files or in memory: the phantom bins each
+/// particle at its position in the step's mesh as it computes it (frame.h, phantom_counts).
 struct BodyParticles {
-  std::vector<float> position;        ///< [n][3] µm (x, y, z) in the current mesh
   std::vector<std::int32_t> tet;      ///< [n] carrying tetrahedron
   std::vector<float> barycentric;     ///< [n][4] λ, Σ = 1, all in [0, 1]
   std::size_t size() const { return tet.size(); }
 };
+
+/// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by its sum),
+/// rounded to float as the phantom bins it.
+inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
+  const float* b = particles.barycentric.data() + 4 * i;
+  const Vec3 p = mesh.point(static_cast<std::size_t>(particles.tet[i]), {b[0], b[1], b[2], b[3]});
+  return {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
+}
+/// Every particle's position in `mesh`, [n][3] µm (x, y, z) (for tests and inspection).
+std::vector<float> particle_positions(const BodyParticles& particles, const TetMesh& mesh, int threads);
 
 /// The cell-body texture image Ĩ(x) of Eq. 12 on the raster's box (raster.box, 0 outside M_b):
 ///   Ĩ = (α Ĩ_ci + (1 − α) Ĩ_cb) · M_b,  α = min(s, max(0, EDM − w)) / s,
@@ -57,16 +67,16 @@ struct AdvectionStats {
   std::int64_t inverted_tetrahedra = 0;  ///< tetrahedra with volume ≤ 0 in the new mesh
   std::int64_t particles_in_inverted = 0;
 };
-/// Moves every particle to Σ λ_i v_i of `next` (same topology as the mesh the particles were
-/// seeded in). Rule for degenerate motion: a particle never changes tetrahedron nor barycentric
+/// Advection of the particles to `next` (same topology as the mesh the particles were seeded in):
+/// each is at particle_position(…, next), and this counts the inverted tetrahedra of `next` and
+/// the particles they carry. Rule for degenerate motion: a particle never changes tetrahedron nor barycentric
 /// coordinates. A particle therefore cannot leave the body while its tetrahedron keeps a positive
 /// volume (it stays a convex combination of the tetrahedron's vertices, which are body vertices,
 /// inside the tetrahedron); if the tetrahedron inverts, the particle follows the same convex
 /// combination of the inverted vertices (continuous in time, possibly outside the body's surface
 /// where the inverted tetrahedron pokes out) and is counted in `particles_in_inverted`; when the
 /// mesh untangles later, the particle is back where it belongs. Nothing is ever lost or created.
-/// `particles.position` is (re)computed; the carriers are not changed.
-void advect_body_particles(BodyParticles& particles, const TetMesh& next, int threads, AdvectionStats& stats);
+AdvectionStats advection_stats(const BodyParticles& particles, const TetMesh& next, int threads);
 
 /// The largest vertex displacement between two meshes of one topology [µm]: a bound on every
 /// particle's displacement (each is a convex combination of its tetrahedron's vertices).

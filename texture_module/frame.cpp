@@ -106,7 +106,7 @@ LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branch
   return labels;
 }
 
-PhantomImage phantom_counts(const std::vector<float>& body_positions, const TetMesh& mesh,
+PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
                             const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
                             FrameStats& stats, int threads) {
   const ChunkLayout layout = image_layout(grid);
@@ -138,52 +138,62 @@ PhantomImage phantom_counts(const std::vector<float>& body_positions, const TetM
   }
   PhantomImage counts(layout.shape, stored);
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
-  // Blocks of particles in parallel; integer increments commute, so the counts do not depend on
-  // the thread count or schedule.
-  constexpr std::int64_t kBlock = 1 << 16;
-  std::atomic<bool> unstored{false};
-  auto bin = [&](const std::vector<float>& pos, bool body) {
-    const auto n = static_cast<std::int64_t>(pos.size() / 3);
-    const std::int64_t blocks = (n + kBlock - 1) / kBlock;
-    std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), stray(static_cast<std::size_t>(blocks), 0);
-    parallel_for(blocks, threads, [&, grid = grid](std::int64_t b) {
-      // Counted in locals (neighbouring blocks' entries share a cache line) and with the grid
-      // copied to this worker (read through the caller's frame it bounced between the cores).
-      std::int64_t block_clipped = 0, block_stray = 0;
-      const float* p = pos.data();
-      for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
-        const auto u = static_cast<std::size_t>(3 * i);
-        std::int64_t c[3];
-        bool inside = true;
-        for (int a = 0; a < 3; ++a) {
-          c[a] = static_cast<std::int64_t>(std::floor(grid.coord({p[u], p[u + 1], p[u + 2]}, a) + 0.5));
-          inside &= c[a] >= 0 && c[a] < grid.n[static_cast<std::size_t>(a)];
-        }
-        if (!inside) {
-          ++block_clipped;
-          continue;
-        }
-        std::uint32_t* count = counts.find(c[2], c[1], c[0]);
-        if (!count) {
-          unstored = true;
-          continue;
-        }
-        std::atomic_ref<std::uint32_t>(*count).fetch_add(1, std::memory_order_relaxed);
-        if (body && labels.value(c[2], c[1], c[0]) != kBodyLabel) ++block_stray;
-      }
-      clipped[static_cast<std::size_t>(b)] = block_clipped;
-      stray[static_cast<std::size_t>(b)] = block_stray;
-    });
-    for (std::size_t b = 0; b < clipped.size(); ++b) {
-      stats.clipped_particles += clipped[b];
-      stats.body_particles_outside_mask += stray[b];
+  // The voxel (z, y, x) of a position, or false outside the grid. The voxel is floor(coordinate
+  // + 0.5); a cast truncates, which is the floor for the non-negative values inside the grid
+  // (std::floor is a call into libm on x86-64).
+  auto voxel_of = [grid](const std::array<float, 3>& p, std::array<std::int64_t, 3>& zyx) {
+    bool inside = true;
+    for (int a = 0; a < 3; ++a) {
+      const double u = grid.coord({p[0], p[1], p[2]}, a) + 0.5;
+      inside &= u >= 0.0 && u < static_cast<double>(grid.n[static_cast<std::size_t>(a)]);
+      zyx[static_cast<std::size_t>(2 - a)] = inside ? static_cast<std::int64_t>(u) : 0;
     }
+    return inside;
   };
-  bin(body_positions, true);
-  bin(filopodium_positions, false);
+  // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
+  // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
+  // range of particles per chunk layer, was not measurably faster on the presets.)
+  const auto n = static_cast<std::int64_t>(body.size());
+  constexpr std::int64_t kBlock = 1 << 16;
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), stray(static_cast<std::size_t>(blocks), 0);
+  std::atomic<bool> unstored{false};
+  parallel_for(blocks, threads, [&](std::int64_t b) {
+    // Counted in locals: neighbouring blocks' entries share a cache line.
+    std::int64_t block_clipped = 0, block_stray = 0;
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      std::array<std::int64_t, 3> v{};
+      if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh), v)) {
+        ++block_clipped;
+        continue;
+      }
+      std::uint32_t* c = counts.find(v[0], v[1], v[2]);
+      if (!c) {
+        unstored = true;
+        continue;
+      }
+      std::atomic_ref<std::uint32_t>(*c).fetch_add(1, std::memory_order_relaxed);
+      if (labels.value(v[0], v[1], v[2]) != kBodyLabel) ++block_stray;
+    }
+    clipped[static_cast<std::size_t>(b)] = block_clipped;
+    stray[static_cast<std::size_t>(b)] = block_stray;
+  });
+  for (std::size_t b = 0; b < clipped.size(); ++b) {
+    stats.clipped_particles += clipped[b];
+    stats.body_particles_outside_mask += stray[b];
+  }
   if (unstored)
     throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "
                            "mesh it was moved with");
+  // Filopodium particles (thousands): on this thread.
+  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
+    std::array<std::int64_t, 3> v{};
+    if (!voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]}, v)) {
+      ++stats.clipped_particles;
+      continue;
+    }
+    ++*counts.find(v[0], v[1], v[2]);  // its chunk was stored for it above
+  }
   return counts;
 }
 

@@ -63,11 +63,12 @@ LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branch
 
 /// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
-/// result does not depend on `threads`). Also counts particles outside the grid and
-/// body particles whose voxel is not in M_b (not labelled kBodyLabel). Chunks are stored where a
-/// tetrahedron of `mesh` (the mesh the body particles lie in, each a convex combination of its
-/// tetrahedron's vertices) or a filopodium particle reaches.
-PhantomImage phantom_counts(const std::vector<float>& body_positions, const TetMesh& mesh,
+/// result does not depend on `threads`); each body particle at its particle_position in `mesh`
+/// (computed here, never stored). Also counts particles outside the grid and body particles whose
+/// voxel is not in M_b (not labelled kBodyLabel). Chunks are stored where a tetrahedron of `mesh`
+/// (each body particle is a convex combination of its tetrahedron's vertices) or a filopodium
+/// particle reaches.
+PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
                             const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
                             FrameStats& stats, int threads);
 

@@ -53,14 +53,6 @@ std::array<double, 4> TetMesh::barycentric(std::size_t t, Vec3 p) const {
   return {1.0 - l1 - l2 - l3, l1, l2, l3};
 }
 
-Vec3 TetMesh::point(std::size_t t, const std::array<double, 4>& lambda) const {
-  const auto& q = tets[t];
-  const double s = lambda[0] + lambda[1] + lambda[2] + lambda[3];
-  Vec3 p;
-  for (std::size_t i = 0; i < 4; ++i) p = p + (lambda[i] / s) * vertices[static_cast<std::size_t>(q[i])];
-  return p;
-}
-
 TetMesh read_body_mesh(const h5::Reader& r, const std::string& what) {
   const auto v = r.read<double>("/cell/vertices");
   const auto t = r.read<std::int32_t>("/cell/tetrahedra");

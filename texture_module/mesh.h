@@ -26,7 +26,14 @@ struct TetMesh {
   /// tetrahedron (|volume| < 1e-18 µm³) gives NaN.
   std::array<double, 4> barycentric(std::size_t t, Vec3 p) const;
   /// The point Σ λ_i v_i of tetrahedron t (λ normalised by its sum).
-  Vec3 point(std::size_t t, const std::array<double, 4>& lambda) const;
+  /// (Inline: the texture module evaluates it for every body particle of every step.)
+  Vec3 point(std::size_t t, const std::array<double, 4>& lambda) const {
+    const auto& q = tets[t];
+    const double s = lambda[0] + lambda[1] + lambda[2] + lambda[3];
+    Vec3 p;
+    for (std::size_t i = 0; i < 4; ++i) p = p + (lambda[i] / s) * vertices[static_cast<std::size_t>(q[i])];
+    return p;
+  }
 };
 
 /// Reads /cell/vertices and /cell/tetrahedra. `what` names the file in messages (e.g.

@@ -40,7 +40,7 @@ void finish_frame(TextureFrame& f, const TetMesh& mesh, const BodyRaster& raster
   f.times.filopodia = seconds_since(t0);
   t0 = clock::now();
   f.labels = label_image(raster, branches, voxels, f.grid, f.stats, threads);
-  f.phantom = phantom_counts(f.body.position, mesh, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
+  f.phantom = phantom_counts(f.body, mesh, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
   f.times.compose = seconds_since(t0);
 }
 
@@ -77,7 +77,7 @@ TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const s
   TextureFrame f;
   f.body = std::move(previous.body);
   auto t0 = clock::now();
-  advect_body_particles(f.body, next, threads, f.advection);
+  f.advection = advection_stats(f.body, next, threads);
   f.times.body_particles = seconds_since(t0);
   f.grid = follow_field_of_view(previous.grid, next.centroid());
   t0 = clock::now();

@@ -121,16 +121,8 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
   EXPECT_EQ(static_cast<std::int64_t>(f.body.size()), expected);
   EXPECT_EQ(f.seeding.particles, expected);
   EXPECT_GT(expected, raster.inside);  // the cortex carries several per voxel
-  // Positions are Σλv of their tetrahedron, λ ∈ [0, 1], and each particle stays in its voxel.
+  // Every particle has a tetrahedron and λ ∈ [0, 1] (its position Σλv is then inside it).
   EXPECT_NO_THROW(check_body_particles(f.body, ellipsoid(), "test"));
-  constexpr double kFloat32PositionUm = 1e-5;
-  for (std::size_t i = 0; i < f.body.size(); ++i) {
-    const Vec3 p = ellipsoid().point(static_cast<std::size_t>(f.body.tet[i]),
-                                     {f.body.barycentric[4 * i], f.body.barycentric[4 * i + 1],
-                                      f.body.barycentric[4 * i + 2], f.body.barycentric[4 * i + 3]});
-    ASSERT_LT(norm(p - Vec3{f.body.position[3 * i], f.body.position[3 * i + 1], f.body.position[3 * i + 2]}),
-              kFloat32PositionUm);
-  }
   for (std::size_t i = 0; i < f.body.size(); ++i)
     for (std::size_t k = 0; k < 4; ++k) {
       ASSERT_GE(f.body.barycentric[4 * i + k], 0.0f);
@@ -157,7 +149,6 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
 TEST(BodyTexture, ThreadCountDoesNotChangeTheParticles) {
   const Params p = test_params();
   TextureFrame a = initialize_texture(ellipsoid(), {}, p, 1), b = initialize_texture(ellipsoid(), {}, p, 2);
-  EXPECT_EQ(a.body.position, b.body.position);
   EXPECT_EQ(a.body.tet, b.body.tet);
   EXPECT_EQ(a.body.barycentric, b.body.barycentric);
   EXPECT_EQ(a.phantom, b.phantom);
@@ -165,7 +156,6 @@ TEST(BodyTexture, ThreadCountDoesNotChangeTheParticles) {
   // And a later step.
   const TetMesh moved = transformed(ellipsoid(), [](Vec3 v) { return v + Vec3{0.3 + 0.02 * std::sin(v.y), 0.1, 0.0}; });
   const TextureFrame a1 = advance_texture(std::move(a), moved, {}, p, 1), b1 = advance_texture(std::move(b), moved, {}, p, 2);
-  EXPECT_EQ(a1.body.position, b1.body.position);
   EXPECT_EQ(a1.phantom, b1.phantom);
   EXPECT_EQ(a1.labels, b1.labels);
 }
@@ -180,14 +170,15 @@ TEST(Advection, ParticlesMoveExactlyWithAnAffineMotionOfTheMesh) {
     return Vec3{1.05 * v.x + 0.1 * v.y - 0.02 * v.z + 0.7, -0.08 * v.x + 0.97 * v.y + 0.03 * v.z - 0.4,
                 0.01 * v.x + 0.02 * v.y + 1.02 * v.z + 0.25};
   };
-  const std::vector<float> before = f.body.position;
+  const std::vector<float> before = particle_positions(f.body, ellipsoid(), 2);
   const TetMesh moved = transformed(ellipsoid(), affine);
   TextureFrame g = advance_texture(std::move(f), moved, {}, p, 2);
   ASSERT_EQ(g.body.size() * 3, before.size());
+  const std::vector<float> after = particle_positions(g.body, moved, 2);
   double worst = 0;
   for (std::size_t i = 0; i < g.body.size(); ++i) {
     const Vec3 e = affine({before[3 * i], before[3 * i + 1], before[3 * i + 2]});
-    worst = std::max(worst, norm(e - Vec3{g.body.position[3 * i], g.body.position[3 * i + 1], g.body.position[3 * i + 2]}));
+    worst = std::max(worst, norm(e - Vec3{after[3 * i], after[3 * i + 1], after[3 * i + 2]}));
   }
   EXPECT_LT(worst, kTolerance);
   EXPECT_EQ(g.advection.inverted_tetrahedra, 0);
@@ -202,32 +193,30 @@ TEST(Advection, AParticleOfAnInvertedTetrahedronKeepsItsBarycentricCoordinates) 
   m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
   m.tets = {{0, 1, 2, 3}};
   BodyParticles particles;
-  particles.position = {0.2f, 0.3f, 0.4f};
   particles.tet = {0};
   particles.barycentric = {0.1f, 0.2f, 0.3f, 0.4f};
   ASSERT_NO_THROW(check_body_particles(particles, m, "test"));
   TetMesh inverted = m;
   inverted.vertices[3] = {0.1, 0.1, -1.0};  // vertex 3 pushed through the opposite face
   ASSERT_LT(inverted.signed_volume(0), 0.0);
-  AdvectionStats stats;
-  advect_body_particles(particles, inverted, 1, stats);
+  AdvectionStats stats = advection_stats(particles, inverted, 1);
   EXPECT_EQ(stats.inverted_tetrahedra, 1);
   EXPECT_EQ(stats.particles_in_inverted, 1);
   const Vec3 expected = inverted.point(0, {0.1, 0.2, 0.3, 0.4});
-  EXPECT_NEAR(particles.position[2], expected.z, 1e-6);
-  EXPECT_LT(particles.position[2], 0.0f);  // it left the original body, as its tetrahedron did
+  EXPECT_NEAR(particle_position(particles, 0, inverted)[2], expected.z, 1e-6);
+  EXPECT_LT(particle_position(particles, 0, inverted)[2], 0.0f);  // it left the original body, as its tetrahedron did
   EXPECT_EQ(particles.tet[0], 0);
-  advect_body_particles(particles, m, 1, stats);  // untangled: back in place
+  stats = advection_stats(particles, m, 1);  // untangled: back in place
   EXPECT_EQ(stats.inverted_tetrahedra, 0);
-  EXPECT_NEAR(particles.position[0], 0.2f, 1e-6);
-  EXPECT_NEAR(particles.position[1], 0.3f, 1e-6);
-  EXPECT_NEAR(particles.position[2], 0.4f, 1e-6);
+  const std::array<float, 3> back = particle_position(particles, 0, m);
+  EXPECT_NEAR(back[0], 0.2f, 1e-6);
+  EXPECT_NEAR(back[1], 0.3f, 1e-6);
+  EXPECT_NEAR(back[2], 0.4f, 1e-6);
 }
 
 TEST(Advection, ParticlesOutsideEveryTetrahedronOrOffItAreClearErrors) {
   const TetMesh& m = ellipsoid();
   BodyParticles bad;
-  bad.position = {0, 0, 0};
   bad.tet = {static_cast<std::int32_t>(m.tets.size())};
   bad.barycentric = {0.25f, 0.25f, 0.25f, 0.25f};
   try {
