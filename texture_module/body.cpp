@@ -142,7 +142,32 @@ double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next) 
 
 void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what) {
   const auto nt = static_cast<std::int32_t>(mesh.tets.size());
-  for (std::size_t i = 0; i < particles.size(); ++i) {
+  auto valid = [&](std::size_t i) {
+    const std::int32_t t = particles.tet[i];
+    if (t < 0 || t >= nt) return false;
+    double sum = 0.0;
+    for (std::size_t k = 0; k < 4; ++k) {
+      const double l = particles.barycentric[4 * i + k];
+      if (!(l >= -1e-4 && l <= 1.0 + 1e-4)) return false;
+      sum += l;
+    }
+    return std::abs(sum - 1.0) <= 1e-3;
+  };
+  // Blocks on all threads (1.6 M particles per step); the message names the first bad particle.
+  const auto n = static_cast<std::int64_t>(particles.size());
+  constexpr std::int64_t kBlock = 1 << 16;
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::int64_t> first_bad(static_cast<std::size_t>(blocks), -1);
+  parallel_for(blocks, default_threads(), [&](std::int64_t b) {
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i)
+      if (!valid(static_cast<std::size_t>(i))) {
+        first_bad[static_cast<std::size_t>(b)] = i;
+        return;
+      }
+  });
+  for (const std::int64_t bad : first_bad) {
+    if (bad < 0) continue;
+    const auto i = static_cast<std::size_t>(bad);
     const std::int32_t t = particles.tet[i];
     if (t < 0 || t >= nt)
       throw InputError(fmt::format("{}: /particles/body/tetrahedron[{}] = {} is not a tetrahedron of the body mesh "
@@ -157,9 +182,8 @@ void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, c
                                      what, i, k, l, t));
       sum += l;
     }
-    if (std::abs(sum - 1.0) > 1e-3)
-      throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what,
-                                   i, sum));
+    throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what, i,
+                                 sum));
   }
 }
 
