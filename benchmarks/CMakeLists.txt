@@ -13,3 +13,7 @@ target_compile_definitions(filogen-bench-deformation PRIVATE FILOGEN_SOURCE_DIR=
 add_executable(filogen-bench-texture bench_texture.cpp)
 target_link_libraries(filogen-bench-texture PRIVATE filogen_texture)
 target_compile_definitions(filogen-bench-texture PRIVATE FILOGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The chunk coders of the compressed images on a real file (common/h5.cpp's choice).
+add_executable(filogen-bench-images bench_images.cpp)
+target_link_libraries(filogen-bench-images PRIVATE filogen_common ZLIB::ZLIB ${LIBDEFLATE_LIBRARY})
+target_include_directories(filogen-bench-images SYSTEM PRIVATE ${LIBDEFLATE_INCLUDE_DIR})

@@ -262,13 +262,44 @@ struct ChunkGrid {
   }
 };
 
-/// HDF5's shuffle filter on `elements` values of `size` bytes: byte b of value i goes to
-/// b · elements + i; unshuffle() undoes it.
+}  // namespace
+
+namespace detail {
+
+namespace {
+// Byte b of a value is its b-th byte in memory (HDF5's filter), i.e. bits 8b.. on this
+// little-endian machine (static_assert in deflate_rle.cpp). The word-wise loops vectorize: on
+// 2- and 4-byte images they are several times faster than the byte-wise ones, which were a
+// third of the label image's write.
+template <class U>
+void shuffle_words(const unsigned char* values, std::size_t elements, unsigned char* out) {
+  for (std::size_t i = 0; i < elements; ++i) {
+    U v;
+    std::memcpy(&v, values + i * sizeof(U), sizeof(U));
+    for (std::size_t b = 0; b < sizeof(U); ++b) out[b * elements + i] = static_cast<unsigned char>(v >> (8 * b));
+  }
+}
+template <class U>
+void unshuffle_words(const unsigned char* shuffled, std::size_t elements, unsigned char* out) {
+  for (std::size_t i = 0; i < elements; ++i) {
+    U v = 0;
+    for (std::size_t b = 0; b < sizeof(U); ++b) v |= static_cast<U>(U{shuffled[b * elements + i]} << (8 * b));
+    std::memcpy(out + i * sizeof(U), &v, sizeof(U));
+  }
+}
+}  // namespace
+
 void shuffle(const unsigned char* values, std::size_t elements, std::size_t size, unsigned char* out) {
+  if (size == 2) return shuffle_words<std::uint16_t>(values, elements, out);
+  if (size == 4) return shuffle_words<std::uint32_t>(values, elements, out);
+  if (size == 8) return shuffle_words<std::uint64_t>(values, elements, out);
   for (std::size_t i = 0; i < elements; ++i)
     for (std::size_t b = 0; b < size; ++b) out[b * elements + i] = values[i * size + b];
 }
 void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t size, unsigned char* out) {
+  if (size == 2) return unshuffle_words<std::uint16_t>(shuffled, elements, out);
+  if (size == 4) return unshuffle_words<std::uint32_t>(shuffled, elements, out);
+  if (size == 8) return unshuffle_words<std::uint64_t>(shuffled, elements, out);
   for (std::size_t b = 0; b < size; ++b)
     for (std::size_t i = 0; i < elements; ++i) out[i * size + b] = shuffled[b * elements + i];
 }
@@ -280,36 +311,28 @@ libdeflate_compressor* thread_compressor() {
   return compressor.get();
 }
 
-/// Deflates one shuffled chunk (`elements` values of `value_bytes` bytes, `non_zero` of them not
-/// zero) into `out` as a zlib stream, with the coder that suits its content. False on failure.
-bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std::size_t value_bytes,
-                   std::size_t non_zero, std::vector<Bytef>& out) {
-  if (2 * non_zero > elements) {
-    // Mostly signal (the camera's image, all noise and offset): libdeflate's level 1, which on
-    // an overexpressing frame's image.h5 took 10 ms against zlib's 24 ms (one thread) for
-    // 0.57 against 0.55 MB. It loses on mostly-zero chunks (below).
-    libdeflate_compressor* compressor = thread_compressor();
-    if (!compressor) return false;
-    out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
-    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
-    if (size == 0) return false;
-    out.resize(size);
-    return true;
-  }
-  // Mostly background. Where the shuffled bytes are nearly all runs (label images: one label
-  // along a row, zero high bytes), deflate_rle_fixed (common/deflate_rle.h): on an
-  // overexpressing frame's /labels 4 ms against zlib's 47 ms (one thread, its 126 non-zero
-  // chunks) for 0.09 against 0.04 MB. Where there is content between the runs (the
-  // phantom's counts), its fixed codes would make the file 3x larger (1.14 against 0.36 MB),
-  // so zlib's run-length strategy (matches at distance 1 only) codes that part: 30 % smaller
-  // than zlib's default strategy (0.36 against 0.52 MB) and 5-10 % faster, and faster than
-  // libdeflate at any level (61 ms against 83-112 ms, one thread, all chunks).
-  // Byte planes are judged one by one: the phantom's high bytes are runs of zeros even where
-  // its counts are not. zlib codes the planes before the first of the trailing run-only ones
-  // and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block codes
-  // those (on the phantom 31 against 53 ms for its chunks, 0.41 against 0.36 MB).
+// (h5_detail.h) The coder is chosen by the content of the chunk's byte planes (shuffled: plane b
+// holds byte b of every value); a plane "has content" when more than 1/64 of its bytes differ
+// from the one before, otherwise it is runs. Figures: filogen-bench-images (one thread) on frame
+// 20 of an overexpressing run, docs/benchmarks/images.txt.
+// * Every plane is runs (label images: one label along a row, zero high bytes): the fixed-Huffman
+//   run-length encoder deflate_rle_fixed (common/deflate_rle.h), 1.3 ms for a frame's labels
+//   against 9.4 ms for zlib (as HDF5's filter) and 21 ms for libdeflate, at 0.13 against
+//   0.05-0.09 MB.
+// * The trailing run-only planes are more than half the chunk (the phantom's counts: content
+//   in the low byte, zero high bytes even where the counts are not): the split coding. zlib's
+//   run-length strategy (matches at distance 1 only) codes the planes up to the last with
+//   content and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block
+//   codes the rest: 14 ms for a frame's phantom against 28-35 ms for zlib on whole chunks and
+//   49 ms for libdeflate, at 0.41 against 0.37 (zlib, run-length strategy), 0.53 (zlib,
+//   default) and 0.45 MB (libdeflate).
+// * Otherwise, when more than half the values are non-zero (the camera's image, noise on an
+//   offset): libdeflate's level 1, 12.3 against 16.3 ms for the split coding on the image's
+//   mostly non-zero chunks, at 0.55 against 0.52 MB; when not, the split coding.
+bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
+                   std::size_t non_zero, std::vector<unsigned char>& out) {
   const std::size_t plane = elements;
-  std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib, the rest run-length coded
+  std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib in the split coding
   for (std::size_t b = 0; b < value_bytes; ++b) {
     const Bytef* q = shuffled.data() + b * plane;
     std::size_t changes = 0;  // positions where the byte differs from the one before
@@ -321,9 +344,30 @@ bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std
     out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
     return true;
   }
+  if (2 * zlib_planes >= value_bytes && 2 * non_zero > elements) {
+    libdeflate_compressor* compressor = thread_compressor();
+    if (!compressor) return false;
+    out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
+    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
+    if (size == 0) return false;
+    out.resize(size);
+    return true;
+  }
   const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
-  z_stream stream{};
-  if (deflateInit2(&stream, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) return false;
+  // One zlib stream per thread, reset per chunk: made per chunk, its ~270 KB of state were
+  // allocated, zeroed and freed each time (and returned to the kernel by malloc's trim, then
+  // faulted in again), which made the split coding 3-5x slower (filogen-bench-images).
+  struct Stream {
+    z_stream z{};
+    bool ready = false;
+    Stream() { ready = deflateInit2(&z, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) == Z_OK; }
+    ~Stream() {
+      if (ready) deflateEnd(&z);
+    }
+  };
+  thread_local Stream per_thread;
+  if (!per_thread.ready || deflateReset(&per_thread.z) != Z_OK) return false;
+  z_stream& stream = per_thread.z;
   out.resize(deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4);
   stream.next_in = const_cast<Bytef*>(shuffled.data());  // zlib reads its input only
   stream.avail_in = static_cast<uInt>(zlib_bytes);
@@ -332,7 +376,6 @@ bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std
   const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
   const bool ok = rest > 0 ? status == Z_OK && stream.avail_in == 0 : status == Z_STREAM_END;
   std::size_t size = stream.total_out;
-  deflateEnd(&stream);
   if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
     size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, out.data() + size);
     const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
@@ -341,6 +384,14 @@ bool deflate_chunk(const std::vector<Bytef>& shuffled, std::size_t elements, std
   out.resize(size);
   return ok;
 }
+
+}  // namespace detail
+
+namespace {
+
+using detail::deflate_chunk;
+using detail::shuffle;
+using detail::unshuffle;
 
 /// Writes the chunks of a 3-D image into the chunked shuffle + deflate dataset `ds` of `grid`:
 /// the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is faster

@@ -844,6 +844,22 @@ TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
   EXPECT_EQ(image_read_by_hdf5(file), image);
 }
 
+TEST(Shuffle, MatchesHdf5sByteOrderForEveryValueSizeAndRoundTrips) {
+  // Byte b of value i goes to b · n + i (HDF5's shuffle filter), for the word-wise fast paths
+  // (2, 4, 8 bytes) as for the byte-wise loop (3 bytes).
+  for (const std::size_t size : {1, 2, 3, 4, 8}) {
+    const std::size_t n = 1000;
+    std::vector<unsigned char> values(n * size), shuffled(n * size), back(n * size);
+    std::uint64_t x = 7;
+    for (auto& v : values) v = static_cast<unsigned char>((x = x * 6364136223846793005ull + 1) >> 56);
+    h5::detail::shuffle(values.data(), n, size, shuffled.data());
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t b = 0; b < size; ++b) ASSERT_EQ(shuffled[b * n + i], values[i * size + b]) << size;
+    h5::detail::unshuffle(shuffled.data(), n, size, back.data());
+    EXPECT_EQ(back, values) << size;
+  }
+}
+
 TEST(H5Writer, ChunkedImageWritesTheFileOfItsDenseImageWithoutItsAbsentChunks) {
   // The image of ChunkedImage reads back (by our reader and by HDF5's own filters) as the dense
   // one; its absent chunks and its stored chunks of zeros are not allocated in the file.
