@@ -152,10 +152,10 @@ int main(int argc, char** argv) {
                preset.name, scene.body.tets.size(), scene.body.volume(), scene.branches.size(), frame.grid.n[0],
                frame.grid.n[1], frame.grid.n[2], frame.grid.size() / 1e6, frame.grid.voxel_um);
     fmt::print("  step 0: {} body particles ({} body voxels), {} filopodium particles; compute {:.3f} s (rasterize "
-               "{:.3f}, EDT + Perlin {:.3f}, seeding {:.3f}, filopodia {:.3f}, images {:.3f}), write {:.3f} s\n",
+               "{:.3f}, EDT + Perlin {:.3f}, seeding {:.3f}, filopodia {:.3f}, labels {:.3f}, phantom {:.3f}), write {:.3f} s\n",
                frame.body.size(), frame.stats.body_voxels, frame.filopodium_labels.size(), init_s,
                frame.times.rasterize_body, frame.times.body_texture, frame.times.body_particles, frame.times.filopodia,
-               frame.times.compose, init_write_s);
+               frame.times.labels, frame.times.phantom, init_write_s);
     double sum_compute = 0, sum_write = 0, sum_read = 0, sum_validate = 0;
     std::vector<double> totals, computes;
     for (int s = 1; s <= steps; ++s) {
@@ -182,12 +182,12 @@ int main(int argc, char** argv) {
       sum_compute += compute, sum_write += write, sum_read += read, sum_validate += validate;
       totals.push_back(compute + write + read);
       computes.push_back(compute);
-      fmt::print("  step {}: compute {:.3f} s (inverted check {:.3f}, rasterize M_b {:.3f}, filopodia {:.3f}, images with "
-                 "the advection {:.3f}), "
+      fmt::print("  step {}: compute {:.3f} s (inverted check {:.3f}, filopodia {:.3f}, labels with M_b {:.3f}, "
+                 "phantom with the advection {:.3f}), "
                  "write {:.3f} s, read back {:.3f} s (validate_file alone: {:.3f} s); {} filopodium "
                  "particles, {} clipped, {} inverted tetrahedra\n",
-                 s, compute, frame.times.body_particles, frame.times.rasterize_body, frame.times.filopodia,
-                 frame.times.compose, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles,
+                 s, compute, frame.times.body_particles, frame.times.filopodia, frame.times.labels,
+                 frame.times.phantom, write, read, validate, frame.filopodium_labels.size(), frame.stats.clipped_particles,
                  frame.advection.inverted_tetrahedra);
     }
     const double per_step = (sum_compute + sum_write + sum_read) / steps;

@@ -57,37 +57,25 @@ std::array<std::int64_t, 3> voxel_coordinates(std::int64_t v, const Grid& g) {
 }
 }  // namespace
 
-LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
                        int threads) {
   const ChunkLayout layout = image_layout(grid);
   std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
-  const Grid& box = body.box;
-  const auto& o = body.offset;
-  if (box.size() > 0)
-    layout.mark_box({o[2], o[1], o[0]}, {o[2] + box.n[2] - 1, o[1] + box.n[1] - 1, o[0] + box.n[0] - 1}, stored);
+  const BodyBox box = body_box(body, grid);
+  const auto& o = box.offset;
+  if (box.box.size() > 0)
+    layout.mark_box({o[2], o[1], o[0]}, {o[2] + box.box.n[2] - 1, o[1] + box.box.n[1] - 1, o[0] + box.box.n[0] - 1},
+                    stored);
   for (const auto& voxels : branch_voxels)
     for (std::int64_t v : voxels) {
       const auto [ix, iy, iz] = voxel_coordinates(v, grid);
       stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
     }
   LabelImage labels(layout.shape, stored);
-  // The body, by layers of chunks along z: each chunk is written by one worker.
-  if (box.size() > 0) {
-    const std::int64_t first_layer = o[2] >> layout.shift[0], last_layer = (o[2] + box.n[2] - 1) >> layout.shift[0];
-    parallel_for(last_layer - first_layer + 1, threads, [&](std::int64_t k) {
-      const std::int64_t layer = first_layer + k;
-      const std::int64_t z0 = std::max(o[2], layer * layout.chunk[0]);
-      const std::int64_t z1 = std::min(o[2] + box.n[2], (layer + 1) * layout.chunk[0]);
-      for (std::int64_t iz = z0; iz < z1; ++iz)
-        for (std::int64_t iy = 0; iy < box.n[1]; ++iy) {
-          const std::int32_t* tet = body.tet.data() + box.index(0, iy, iz - o[2]);
-          for (std::int64_t ix = 0; ix < box.n[0]; ++ix)
-            if (tet[ix] >= 0) *labels.find(iz, iy + o[1], ix + o[0]) = kBodyLabel;
-        }
-    });
-  }
-  stats.body_voxels = body.inside;
+  // M_b straight into the labels (no per-voxel tetrahedron is needed here).
+  stats.body_voxels = rasterize_body_mask(body, grid, box, labels, kBodyLabel, threads);
+
   std::vector<std::size_t> order(branches.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return branches[a].label < branches[b].label; });

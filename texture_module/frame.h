@@ -56,8 +56,9 @@ inline ChunkLayout image_layout(const Grid& grid) { return ChunkLayout({grid.n[2
 /// branches in increasing label (so a mother branch keeps the voxels a side branch shares with
 /// it, because a side branch's id j is larger than its mother's, and of two crossing filopodia
 /// the one with the smaller k). `branch_voxels[b]` are the sorted voxels of branches[b]'s M_φ.
-/// Chunks are stored where the body's raster box or a branch voxel is.
-LabelImage label_image(const BodyRaster& body, const std::vector<Branch>& branches,
+/// M_b is rasterized from `body` straight into the image (rasterize_body_mask). Chunks are stored
+/// where the body's box (body_box) or a branch voxel is.
+LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
                        int threads);
 

@@ -18,9 +18,9 @@ std::int64_t last_at_or_below(double c) { return static_cast<std::int64_t>(std::
 
 }  // namespace
 
-BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads) {
-  BodyRaster out;
-  // The box: the mesh's voxel-centre bounding box clipped to the grid.
+BodyBox body_box(const TetMesh& mesh, const Grid& grid) {
+  BodyBox out;
+  // The mesh's voxel-centre bounding box clipped to the grid.
   std::int64_t blo[3], bhi[3];
   for (int a = 0; a < 3; ++a) {
     double lo = std::numeric_limits<double>::infinity(), hi = -lo;
@@ -40,8 +40,23 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
   }
   if (out.box.size() == 0) out.box.n = {0, 0, 0};
   out.box.origin_um = grid.centre(blo[0], blo[1], blo[2]);
-  const Grid& g = out.box;
-  out.tet = zeroed_vector<std::int32_t>(static_cast<std::size_t>(g.size()), -1);
+  return out;
+}
+
+namespace {
+
+/// The voxels of `box` (a BodyBox of `grid`) whose centre lies in a tetrahedron of `mesh` (see
+/// rasterize_tetrahedra): per tetrahedron and voxel row the x-interval where the four barycentric
+/// coordinates are ≥ 0, in parallel over z-slabs of kSlab planes, the tetrahedra of a slab in
+/// ascending order. For each voxel (box indices) not yet `claimed(ix, iy, iz)`, a tetrahedron
+/// containing its centre calls claim(ix, iy, iz, t): the lowest-index one, since a claimed voxel
+/// is skipped. Returns the number of claimed voxels and counts in `clipped` the tetrahedra
+/// reaching outside the grid.
+template <class Claimed, class Claim>
+std::int64_t for_each_inside_voxel(const TetMesh& mesh, const Grid& grid, const BodyBox& body, int threads,
+                                   std::int64_t& clipped, Claimed&& claimed, Claim&& claim) {
+  const Grid& g = body.box;
+  const std::int64_t* blo = body.offset.data();
   const std::int64_t nslabs = (g.n[2] + kSlab - 1) / kSlab;
   struct Tet {
     std::int64_t lo[3], hi[3];
@@ -49,9 +64,10 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
   };
   std::vector<Tet> info(mesh.tets.size());
   std::vector<std::vector<std::int32_t>> bucket(static_cast<std::size_t>(nslabs));
+  clipped = 0;
   for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
     Tet& b = info[t];
-    bool clipped = false, empty = false;
+    bool outside = false, empty = false;
     for (int a = 0; a < 3; ++a) {
       double lo = std::numeric_limits<double>::infinity(), hi = -lo;
       for (std::int32_t v : mesh.tets[t]) {
@@ -63,12 +79,12 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
       b.hi[a] = last_at_or_below(hi);
       const std::int64_t n = g.n[static_cast<std::size_t>(a)];
       const std::int64_t full_lo = b.lo[a] + blo[a], full_hi = b.hi[a] + blo[a];
-      if (full_lo < 0 || full_hi >= grid.n[static_cast<std::size_t>(a)]) clipped = true;
+      if (full_lo < 0 || full_hi >= grid.n[static_cast<std::size_t>(a)]) outside = true;
       b.lo[a] = std::max<std::int64_t>(b.lo[a], 0);
       b.hi[a] = std::min<std::int64_t>(b.hi[a], n - 1);
       if (b.lo[a] > b.hi[a]) empty = true;
     }
-    if (clipped) ++out.clipped;
+    if (outside) ++clipped;
     if (empty || std::abs(mesh.signed_volume(t)) < 1e-18) continue;
     const auto l0 = mesh.barycentric(t, g.centre(0, 0, 0)), lx = mesh.barycentric(t, g.centre(1, 0, 0)),
                ly = mesh.barycentric(t, g.centre(0, 1, 0)), lz = mesh.barycentric(t, g.centre(0, 0, 1));
@@ -110,15 +126,14 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
           const std::int64_t m0 = first_at_or_above(maybe_lo), m1 = last_at_or_below(maybe_hi);
           const std::int64_t s0 = first_at_or_above(sure_lo), s1 = last_at_or_below(sure_hi);
           for (std::int64_t ix = m0; ix <= m1; ++ix) {
-            auto& cell = out.tet[static_cast<std::size_t>(g.index(ix, iy, iz))];
-            if (cell >= 0) continue;
+            if (claimed(ix, iy, iz)) continue;
             bool in = ix >= s0 && ix <= s1;
             if (!in) {
               const auto l = mesh.barycentric(static_cast<std::size_t>(t), g.centre(ix, iy, iz));
               in = l[0] >= -1e-12 && l[1] >= -1e-12 && l[2] >= -1e-12 && l[3] >= -1e-12;
             }
             if (in) {
-              cell = t;
+              claim(ix, iy, iz, t);
               ++count;
             }
           }
@@ -126,8 +141,39 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
     }
     inside[static_cast<std::size_t>(s)] = count;
   });
-  for (auto c : inside) out.inside += c;
+  std::int64_t total = 0;
+  for (auto c : inside) total += c;
+  return total;
+}
+
+}  // namespace
+
+BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads) {
+  BodyRaster out;
+  static_cast<BodyBox&>(out) = body_box(mesh, grid);
+  const Grid& g = out.box;
+  out.tet = zeroed_vector<std::int32_t>(static_cast<std::size_t>(g.size()), -1);
+  std::int32_t* tet = out.tet.data();
+  out.inside = for_each_inside_voxel(
+      mesh, grid, out, threads, out.clipped,
+      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz) { return tet[g.index(ix, iy, iz)] >= 0; },
+      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz, std::int32_t t) { tet[g.index(ix, iy, iz)] = t; });
   return out;
+}
+
+std::int64_t rasterize_body_mask(const TetMesh& mesh, const Grid& grid, const BodyBox& body, ChunkedImage<std::uint16_t>& image,
+                                 std::uint16_t value, int threads) {
+  const auto& o = body.offset;
+  std::int64_t clipped = 0;
+  // Distinct z-slabs write distinct voxels, so the workers never write the same value twice.
+  return for_each_inside_voxel(
+      mesh, grid, body, threads, clipped,
+      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz) {
+        return image.value(iz + o[2], iy + o[1], ix + o[0]) == value;
+      },
+      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz, std::int32_t) {
+        *image.find(iz + o[2], iy + o[1], ix + o[0]) = value;
+      });
 }
 
 namespace {

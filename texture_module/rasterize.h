@@ -6,18 +6,24 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/chunked_image.h"
 #include "texture_module/mesh.h"
 #include "texture_module/vec.h"
 
 namespace filogen::texture {
 
+/// The bounding box of a mesh's voxel centres on a grid, clipped to the grid: all a body needs
+/// (the full field of view is ~10× larger, being sized for filopodia and travel).
+struct BodyBox {
+  Grid box;                              ///< the sub-grid: same lattice, voxel (0,0,0) = full voxel `offset`
+  std::array<std::int64_t, 3> offset{};  ///< full-grid index (x, y, z) of the box's first voxel
+};
+BodyBox body_box(const TetMesh& mesh, const Grid& grid);
+
 /// The body mask M_b: a voxel is inside when its centre lies in a tetrahedron (all barycentric
 /// coordinates ≥ −1e-12, so a centre on a shared face is never lost to rounding). Stored over the
-/// bounding box of the mesh clipped to the grid (`box`), which is all a body needs (the full
-/// field of view is ~10× larger, being sized for filopodia and travel).
-struct BodyRaster {
-  Grid box;                            ///< the sub-grid: same lattice, voxel (0,0,0) = full voxel `offset`
-  std::array<std::int64_t, 3> offset{};  ///< full-grid index (x, y, z) of the box's first voxel
+/// body's box (BodyBox).
+struct BodyRaster : BodyBox {
   /// [box.size()], −1 outside M_b, otherwise the lowest-index tetrahedron containing the voxel
   /// centre (so the result does not depend on thread count or order of work).
   std::vector<std::int32_t> tet;
@@ -37,6 +43,12 @@ struct BodyRaster {
 /// decided by the exact barycentric test. In parallel over z-slabs; cost O(Σ rows + inside voxels).
 /// Degenerate tetrahedra (|V| < 1e-18 µm³) are skipped.
 BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads);
+/// M_b written straight into a [z][y][x] image of the grid: `value` at every voxel of M_b (same
+/// rule and algorithm as rasterize_tetrahedra, without the per-voxel tetrahedron); the chunks
+/// meeting `body` (body_box(mesh, grid)) must be stored, and no voxel of M_b may hold `value`
+/// already. Returns the number of voxels of M_b.
+std::int64_t rasterize_body_mask(const TetMesh& mesh, const Grid& grid, const BodyBox& body,
+                                 ChunkedImage<std::uint16_t>& image, std::uint16_t value, int threads);
 
 /// A closed, consistently outward-oriented triangle surface (vertices µm, triangles indices).
 struct Surface {

@@ -19,8 +19,8 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 using clock = std::chrono::steady_clock;
 
 /// Filopodium particles and masks of the current step, composed with the body into the images.
-void finish_frame(TextureFrame& f, const TetMesh& mesh, const BodyRaster& raster, const std::vector<Branch>& branches,
-                  const Params& p, int threads) {
+void finish_frame(TextureFrame& f, const TetMesh& mesh, const std::vector<Branch>& branches, const Params& p,
+                  int threads) {
   auto t0 = clock::now();
   const auto seed = static_cast<std::uint64_t>(p.run.seed);
   std::vector<std::vector<std::int64_t>> voxels(branches.size());
@@ -39,9 +39,11 @@ void finish_frame(TextureFrame& f, const TetMesh& mesh, const BodyRaster& raster
   }
   f.times.filopodia = seconds_since(t0);
   t0 = clock::now();
-  f.labels = label_image(raster, branches, voxels, f.grid, f.stats, threads);
+  f.labels = label_image(mesh, branches, voxels, f.grid, f.stats, threads);
+  f.times.labels = seconds_since(t0);
+  t0 = clock::now();
   f.phantom = phantom_counts(f.body, mesh, f.filopodium_positions, f.grid, f.labels, f.stats, threads);
-  f.times.compose = seconds_since(t0);
+  f.times.phantom = seconds_since(t0);
 }
 
 double inner_coarseness(const Params& p) {
@@ -68,7 +70,7 @@ TextureFrame initialize_texture(const TetMesh& mesh, const std::vector<Branch>& 
   f.body = seed_body_particles(mesh, face_neighbours(mesh), raster, image, p.texture.quantization, seed, threads,
                                f.seeding);
   f.times.body_particles = seconds_since(t0);
-  finish_frame(f, mesh, raster, branches, p, threads);
+  finish_frame(f, mesh, branches, p, threads);
   return f;
 }
 
@@ -80,10 +82,7 @@ TextureFrame advance_texture(TextureFrame previous, const TetMesh& next, const s
   f.advection = advection_stats(f.body, next, threads);
   f.times.body_particles = seconds_since(t0);
   f.grid = follow_field_of_view(previous.grid, next.centroid());
-  t0 = clock::now();
-  const BodyRaster raster = rasterize_tetrahedra(next, f.grid, threads);
-  f.times.rasterize_body = seconds_since(t0);
-  finish_frame(f, next, raster, branches, p, threads);
+  finish_frame(f, next, branches, p, threads);
   return f;
 }
 
@@ -195,10 +194,11 @@ void log_frame(const ModuleInvocation& inv, const TextureFrame& f) {
               "[texture] reach_xy_um / reach_z_um)",
               inv.step, f.stats.clipped_particles, f.grid.n[0], f.grid.n[1], f.grid.n[2]);
   log::info("step {}: {} body + {} filopodium particles, grid {} × {} × {}, {} body voxels, {} branch voxels; "
-            "rasterize {:.3f} s, texture {:.3f} s, body particles {:.3f} s, filopodia {:.3f} s, images {:.3f} s",
+            "rasterize {:.3f} s, texture {:.3f} s, body particles {:.3f} s, filopodia {:.3f} s, labels {:.3f} s, "
+            "phantom {:.3f} s",
             inv.step, f.body.size(), f.filopodium_labels.size(), f.grid.n[0], f.grid.n[1], f.grid.n[2],
             f.stats.body_voxels, f.stats.filopodium_voxels, f.times.rasterize_body, f.times.body_texture,
-            f.times.body_particles, f.times.filopodia, f.times.compose);
+            f.times.body_particles, f.times.filopodia, f.times.labels, f.times.phantom);
 }
 
 }  // namespace

@@ -30,9 +30,12 @@ inline constexpr const char* summary =
     "phantom.";
 
 /// Wall times of the phases of one step [s] (for the log and the benchmark; not written to files).
+/// rasterize_body: step 0's M_b with the tetrahedron of every voxel (for the texture and the
+/// seeding); labels: the label image, M_b rasterized into it; phantom: the binning, with every
+/// body particle's position.
 struct PhaseTimes {
-  double rasterize_body = 0, body_texture = 0, body_particles = 0, filopodia = 0, compose = 0;
-  double total() const { return rasterize_body + body_texture + body_particles + filopodia + compose; }
+  double rasterize_body = 0, body_texture = 0, body_particles = 0, filopodia = 0, labels = 0, phantom = 0;
+  double total() const { return rasterize_body + body_texture + body_particles + filopodia + labels + phantom; }
 };
 
 /// Everything a step produces (what texture.h5 holds).
