@@ -26,11 +26,14 @@ struct BodyParticles {
   std::size_t size() const { return tet.size(); }
 };
 
-/// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by its sum),
-/// rounded to float as the phantom bins it.
+/// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by its sum,
+/// by one reciprocal), rounded to float as the phantom bins it.
 inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
   const float* b = particles.barycentric.data() + 4 * i;
-  const Vec3 p = mesh.point(static_cast<std::size_t>(particles.tet[i]), {b[0], b[1], b[2], b[3]});
+  const auto& tet = mesh.tets[static_cast<std::size_t>(particles.tet[i])];
+  const double inverse_sum = 1.0 / (double{b[0]} + double{b[1]} + double{b[2]} + double{b[3]});
+  Vec3 p;
+  for (std::size_t k = 0; k < 4; ++k) p = p + (double{b[k]} * inverse_sum) * mesh.vertices[static_cast<std::size_t>(tet[k])];
   return {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
 }
 /// Every particle's position in `mesh`, [n][3] µm (x, y, z) (for tests and inspection).

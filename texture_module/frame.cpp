@@ -117,27 +117,31 @@ PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
     }
     layout.mark_box(lo, hi, stored);
   }
-  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
-    const std::int64_t v =
-        grid.voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]});
-    if (v < 0) continue;
-    const auto [ix, iy, iz] = voxel_coordinates(v, grid);
-    stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
-  }
-  PhantomImage counts(layout.shape, stored);
-  stats.clipped_particles = stats.body_particles_outside_mask = 0;
-  // The voxel (z, y, x) of a position, or false outside the grid. The voxel is floor(coordinate
-  // + 0.5); a cast truncates, which is the floor for the non-negative values inside the grid
-  // (std::floor is a call into libm on x86-64).
-  auto voxel_of = [grid](const std::array<float, 3>& p, std::array<std::int64_t, 3>& zyx) {
+  // The voxel (z, y, x) of a position, or false outside the grid: floor((p − origin) / voxel +
+  // 0.5), with the reciprocal of the voxel (one multiplication per axis, not a division) and a
+  // cast, which truncates: the floor for the non-negative values inside the grid (std::floor is a
+  // call into libm on x86-64). The filopodium chunks are marked with the same function as their
+  // particles are binned with.
+  const double per_um = 1.0 / grid.voxel_um;
+  const std::array<double, 3> origin = {grid.origin_um.x, grid.origin_um.y, grid.origin_um.z};
+  const std::array<double, 3> extent = {static_cast<double>(grid.n[0]), static_cast<double>(grid.n[1]),
+                                        static_cast<double>(grid.n[2])};
+  auto voxel_of = [per_um, origin, extent](const std::array<float, 3>& p, std::array<std::int64_t, 3>& zyx) {
     bool inside = true;
-    for (int a = 0; a < 3; ++a) {
-      const double u = grid.coord({p[0], p[1], p[2]}, a) + 0.5;
-      inside &= u >= 0.0 && u < static_cast<double>(grid.n[static_cast<std::size_t>(a)]);
-      zyx[static_cast<std::size_t>(2 - a)] = inside ? static_cast<std::int64_t>(u) : 0;
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double u = (static_cast<double>(p[a]) - origin[a]) * per_um + 0.5;
+      inside &= u >= 0.0 && u < extent[a];
+      zyx[2 - a] = inside ? static_cast<std::int64_t>(u) : 0;
     }
     return inside;
   };
+  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
+    std::array<std::int64_t, 3> v{};
+    if (voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]}, v))
+      stored[static_cast<std::size_t>(layout.chunk_of(v[0], v[1], v[2]))] = 1;
+  }
+  PhantomImage counts(layout.shape, stored);
+  stats.clipped_particles = stats.body_particles_outside_mask = 0;
   // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
   // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
   // range of particles per chunk layer, was not measurably faster on the presets.)

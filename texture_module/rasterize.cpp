@@ -61,6 +61,7 @@ std::int64_t for_each_inside_voxel(const TetMesh& mesh, const Grid& grid, const 
   struct Tet {
     std::int64_t lo[3], hi[3];
     double c[4], gx[4], gy[4], gz[4];  // λ_i(ix, iy, iz) = c + gx·ix + gy·iy + gz·iz (box indices)
+    double inverse_gx[4];              // 1 / gx (0 where gx = 0): the row bounds by multiplication
   };
   std::vector<Tet> info(mesh.tets.size());
   std::vector<std::vector<std::int32_t>> bucket(static_cast<std::size_t>(nslabs));
@@ -93,6 +94,7 @@ std::int64_t for_each_inside_voxel(const TetMesh& mesh, const Grid& grid, const 
       b.gx[i] = lx[i] - l0[i];
       b.gy[i] = ly[i] - l0[i];
       b.gz[i] = lz[i] - l0[i];
+      b.inverse_gx[i] = b.gx[i] != 0.0 ? 1.0 / b.gx[i] : 0.0;
     }
     for (std::int64_t s = b.lo[2] / kSlab; s <= b.hi[2] / kSlab; ++s) bucket[static_cast<std::size_t>(s)].push_back(static_cast<std::int32_t>(t));
   }
@@ -105,18 +107,20 @@ std::int64_t for_each_inside_voxel(const TetMesh& mesh, const Grid& grid, const 
       const Tet& b = info[static_cast<std::size_t>(t)];
       for (std::int64_t iz = std::max(z0, b.lo[2]); iz <= std::min(z1, b.hi[2]); ++iz)
         for (std::int64_t iy = b.lo[1]; iy <= b.hi[1]; ++iy) {
-          // x-intervals where all λ ≥ +kSure (sure) and ≥ −kSure (maybe).
+          // x-intervals where all λ ≥ +kSure (sure) and ≥ −kSure (maybe). (The bounds' rounding,
+          // by a reciprocal or not, is ≪ kSure: the sure interval stays inside and the maybe
+          // interval outside the exact one, and the band between is decided exactly.)
           double sure_lo = static_cast<double>(b.lo[0]), sure_hi = static_cast<double>(b.hi[0]);
           double maybe_lo = sure_lo, maybe_hi = sure_hi;
           for (std::size_t i = 0; i < 4; ++i) {
             const double r = b.c[i] + b.gy[i] * static_cast<double>(iy) + b.gz[i] * static_cast<double>(iz);
             const double gx = b.gx[i];
             if (gx > 0.0) {
-              sure_lo = std::max(sure_lo, (kSure - r) / gx);
-              maybe_lo = std::max(maybe_lo, (-kSure - r) / gx);
+              sure_lo = std::max(sure_lo, (kSure - r) * b.inverse_gx[i]);
+              maybe_lo = std::max(maybe_lo, (-kSure - r) * b.inverse_gx[i]);
             } else if (gx < 0.0) {
-              sure_hi = std::min(sure_hi, (kSure - r) / gx);
-              maybe_hi = std::min(maybe_hi, (-kSure - r) / gx);
+              sure_hi = std::min(sure_hi, (kSure - r) * b.inverse_gx[i]);
+              maybe_hi = std::min(maybe_hi, (-kSure - r) * b.inverse_gx[i]);
             } else {
               if (r < -kSure) maybe_hi = -1.0, maybe_lo = 1.0;
               if (r < kSure) sure_hi = -1.0, sure_lo = 1.0;
