@@ -10,6 +10,7 @@
 
 #include "common/error.h"
 #include "common/huge_pages.h"
+#include "common/parallel.h"
 #include "common/h5_detail.h"
 #include "common/text.h"
 
@@ -105,7 +106,7 @@ bool is_integer_dtype(Dtype d) {
 std::string dims_to_string(const std::vector<std::uint64_t>& dims) {
   std::vector<std::string> parts;
   for (auto d : dims) parts.push_back(std::to_string(d));
-  return "[" + join(parts, ", ") + "]";
+  return fmt::format("[{}]", join(parts, ", "));  // ("[" + … raised GCC 12's false -Wrestrict)
 }
 
 /// Calls `f(T{})` with the C++ type of a numeric dtype.
@@ -125,6 +126,23 @@ decltype(auto) with_native_type(Dtype d, F&& f) {
 }
 
 /// Validates everything about one file; `fail` prefixes messages with the file name.
+/// h5::detail::value_range of `n` values in blocks on default_threads() threads (a texture
+/// step's 25 MB of barycentric coordinates took ~5 ms on one).
+template <class T>
+h5::detail::ValueRange value_range_on_all_threads(const T* v, std::size_t n) {
+  constexpr std::size_t kBlock = std::size_t{1} << 20;
+  const std::size_t blocks = (n + kBlock - 1) / kBlock;
+  if (blocks <= 1) return h5::detail::value_range(v, n);
+  std::vector<h5::detail::ValueRange> ranges(blocks);
+  parallel_for(static_cast<std::int64_t>(blocks), default_threads(), [&](std::int64_t b) {
+    const std::size_t first = static_cast<std::size_t>(b) * kBlock;
+    ranges[static_cast<std::size_t>(b)] = h5::detail::value_range(v + first, std::min(kBlock, n - first));
+  });
+  h5::detail::ValueRange r;
+  for (const auto& block : ranges) h5::detail::merge(r, block);
+  return r;
+}
+
 class Validator {
  public:
   Validator(const std::filesystem::path& file, const h5::detail::ValueSource& values) : file_(file), values_(values) {}
@@ -277,7 +295,7 @@ class Validator {
         touch_pages_in_parallel(all.data(), count * sizeof(T));  // e.g. 32 MB of particle carriers
         all.resize(count);
         if (!h5::detail::read_all(ds, all.data())) return false;
-        r = h5::detail::value_range(all.data(), all.size());
+        r = value_range_on_all_threads(all.data(), all.size());
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
         return true;
       }
@@ -386,7 +404,7 @@ std::string shape_to_string(const std::vector<Dim>& shape) {
   for (const auto& d : shape)
     parts.push_back(std::holds_alternative<std::int64_t>(d) ? std::to_string(std::get<std::int64_t>(d))
                                                              : std::get<std::string>(d));
-  return "[" + join(parts, ", ") + "]";
+  return fmt::format("[{}]", join(parts, ", "));  // ("[" + … raised GCC 12's false -Wrestrict)
 }
 
 std::string FileSummary::to_text(const std::filesystem::path& file) const {
