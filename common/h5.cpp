@@ -10,6 +10,7 @@
 #include <memory>
 #include <array>
 #include <atomic>
+#include <bit>
 #include <cstring>
 #include <map>
 #include <set>
@@ -311,6 +312,28 @@ libdeflate_compressor* thread_compressor() {
   return compressor.get();
 }
 
+/// Whether more than 1/64 of the `n` bytes at `q` differ from the byte before: 8 positions per
+/// step (a word against the word one byte earlier), stopping as soon as the answer is known.
+/// (Byte by byte, the test was most of the run-length coding's time on a label image.)
+bool has_content(const Bytef* q, std::size_t n) {
+  const std::size_t limit = n / 64;
+  std::size_t changes = 0, i = 1;
+  for (; i + 8 <= n; i += 8) {
+    std::uint64_t here, before;
+    std::memcpy(&here, q + i, 8);
+    std::memcpy(&before, q + i - 1, 8);
+    std::uint64_t d = here ^ before;  // a non-zero byte where the byte changed
+    if (!d) continue;
+    d |= d >> 4;
+    d |= d >> 2;
+    d |= d >> 1;
+    changes += static_cast<std::size_t>(std::popcount(d & 0x0101010101010101ull));
+    if (changes > limit) return true;
+  }
+  for (; i < n; ++i) changes += q[i] != q[i - 1];
+  return changes > limit;
+}
+
 // (h5_detail.h) The coder is chosen by the content of the chunk's byte planes (shuffled: plane b
 // holds byte b of every value); a plane "has content" when more than 1/64 of its bytes differ
 // from the one before, otherwise it is runs. Figures: filogen-bench-images (one thread) on frame
@@ -333,12 +356,8 @@ bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t eleme
                    std::size_t non_zero, std::vector<unsigned char>& out) {
   const std::size_t plane = elements;
   std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib in the split coding
-  for (std::size_t b = 0; b < value_bytes; ++b) {
-    const Bytef* q = shuffled.data() + b * plane;
-    std::size_t changes = 0;  // positions where the byte differs from the one before
-    for (std::size_t i = 1; i < plane; ++i) changes += q[i] != q[i - 1];
-    if (64 * changes > plane) zlib_planes = b + 1;
-  }
+  for (std::size_t b = 0; b < value_bytes; ++b)
+    if (has_content(shuffled.data() + b * plane, plane)) zlib_planes = b + 1;
   if (zlib_planes == 0) {
     out.resize(deflate_rle_fixed_bound(shuffled.size()));
     out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
