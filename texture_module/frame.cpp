@@ -50,13 +50,6 @@ Grid follow_field_of_view(const Grid& previous, Vec3 centroid) {
   return g;
 }
 
-namespace {
-/// The voxel (x, y, z) of full-grid index `v`.
-std::array<std::int64_t, 3> voxel_coordinates(std::int64_t v, const Grid& g) {
-  return {v % g.n[0], (v / g.n[0]) % g.n[1], v / (g.n[0] * g.n[1])};
-}
-}  // namespace
-
 LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
                        int threads) {
@@ -69,7 +62,7 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
                     stored);
   for (const auto& voxels : branch_voxels)
     for (std::int64_t v : voxels) {
-      const auto [ix, iy, iz] = voxel_coordinates(v, grid);
+      const auto [ix, iy, iz] = grid.coordinates(v);
       stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
     }
   LabelImage labels(layout.shape, stored);
@@ -82,7 +75,7 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
   stats.filopodium_voxels = stats.overlap_voxels = 0;
   for (std::size_t b : order)
     for (std::int64_t v : branch_voxels[b]) {
-      const auto [ix, iy, iz] = voxel_coordinates(v, grid);
+      const auto [ix, iy, iz] = grid.coordinates(v);
       std::uint16_t& l = *labels.find(iz, iy, ix);
       if (l == 0) {
         l = branches[b].label;
@@ -105,12 +98,7 @@ PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
   for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
     std::array<std::int64_t, 3> lo{}, hi{};  // (z, y, x)
     for (int a = 0; a < 3; ++a) {
-      double low = 1e300, high = -1e300;
-      for (std::int32_t v : mesh.tets[t]) {
-        const double c = grid.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
-        low = std::min(low, c);
-        high = std::max(high, c);
-      }
+      const auto [low, high] = coordinate_range(mesh, t, grid, a);
       const auto axis = static_cast<std::size_t>(2 - a);
       lo[axis] = static_cast<std::int64_t>(std::floor(std::max(low, -2.0) + 0.5)) - 1;
       hi[axis] = static_cast<std::int64_t>(std::floor(std::min(high, static_cast<double>(grid.n[static_cast<std::size_t>(a)]) + 1.0) + 0.5)) + 1;

@@ -70,12 +70,7 @@ std::int64_t for_each_inside_voxel(const TetMesh& mesh, const Grid& grid, const 
     Tet& b = info[t];
     bool outside = false, empty = false;
     for (int a = 0; a < 3; ++a) {
-      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-      for (std::int32_t v : mesh.tets[t]) {
-        const double c = g.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
-        lo = std::min(lo, c);
-        hi = std::max(hi, c);
-      }
+      const auto [lo, hi] = coordinate_range(mesh, t, g, a);
       b.lo[a] = first_at_or_above(lo);
       b.hi[a] = last_at_or_below(hi);
       const std::int64_t n = g.n[static_cast<std::size_t>(a)];

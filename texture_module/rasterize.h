@@ -2,8 +2,10 @@
 // Rasterization of the body mesh and of closed triangle surfaces onto the phantom grid, and the
 // Euclidean distance map of a mask (paper II-C: M_b, M_φ, EDM of Eq. 12).
 #pragma once
+#include <algorithm>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "common/chunked_image.h"
@@ -11,6 +13,18 @@
 #include "texture_module/vec.h"
 
 namespace filogen::texture {
+
+/// The range {lo, hi} of the continuous voxel coordinate (Grid::coord) of tetrahedron t's
+/// vertices along axis a: its bounding box on `grid`.
+inline std::array<double, 2> coordinate_range(const TetMesh& mesh, std::size_t t, const Grid& grid, int a) {
+  std::array<double, 2> r = {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  for (std::int32_t v : mesh.tets[t]) {
+    const double c = grid.coord(mesh.vertices[static_cast<std::size_t>(v)], a);
+    r[0] = std::min(r[0], c);
+    r[1] = std::max(r[1], c);
+  }
+  return r;
+}
 
 /// The bounding box of a mesh's voxel centres on a grid, clipped to the grid: all a body needs
 /// (the full field of view is ~10× larger, being sized for filopodia and travel).
@@ -32,8 +46,8 @@ struct BodyRaster : BodyBox {
 
   /// The tetrahedron at full-grid voxel index `full` of `grid` (−1 outside M_b).
   std::int32_t tet_of(std::int64_t full, const Grid& grid) const {
-    const std::int64_t ix = full % grid.n[0] - offset[0], iy = (full / grid.n[0]) % grid.n[1] - offset[1],
-                       iz = full / (grid.n[0] * grid.n[1]) - offset[2];
+    const auto [x, y, z] = grid.coordinates(full);
+    const std::int64_t ix = x - offset[0], iy = y - offset[1], iz = z - offset[2];
     if (ix < 0 || iy < 0 || iz < 0 || ix >= box.n[0] || iy >= box.n[1] || iz >= box.n[2]) return -1;
     return tet[static_cast<std::size_t>(box.index(ix, iy, iz))];
   }

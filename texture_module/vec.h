@@ -44,15 +44,8 @@ struct Grid {
   }
   /// Continuous voxel coordinate of p along axis a (voxel centres are integers).
   double coord(Vec3 p, int a) const { return (p[a] - origin_um[a]) / voxel_um; }
-  /// The voxel containing p, or −1 when p is outside the grid.
-  std::int64_t voxel_of(Vec3 p) const {
-    std::int64_t i[3];
-    for (int a = 0; a < 3; ++a) {
-      i[a] = static_cast<std::int64_t>(std::floor(coord(p, a) + 0.5));
-      if (i[a] < 0 || i[a] >= n[static_cast<std::size_t>(a)]) return -1;
-    }
-    return index(i[0], i[1], i[2]);
-  }
+  /// The voxel (ix, iy, iz) of linear index `i` (the inverse of index()).
+  std::array<std::int64_t, 3> coordinates(std::int64_t i) const { return {i % n[0], (i / n[0]) % n[1], i / (n[0] * n[1])}; }
 };
 
 }  // namespace filogen::texture
