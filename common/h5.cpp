@@ -7,12 +7,12 @@
 #include <zlib.h>
 
 #include <algorithm>
-#include <memory>
 #include <array>
 #include <atomic>
 #include <bit>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <set>
 #include <mutex>
 #include <stdexcept>
@@ -263,6 +263,21 @@ struct ChunkGrid {
   }
 };
 
+/// The range of chunk c's values inside the dataset's extent (`values` at full chunk size), or
+/// of the fill value 0 for an unallocated chunk (nullptr).
+template <class T>
+detail::ValueRange range_in_extent(const ChunkGrid& grid, std::int64_t c, const T* values) {
+  if (!values) {
+    const T zero{};
+    return detail::value_range(&zero, 1);
+  }
+  detail::ValueRange range;
+  grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
+    detail::merge(range, detail::value_range(values + from, width));
+  });
+  return range;
+}
+
 }  // namespace
 
 namespace detail {
@@ -478,17 +493,10 @@ template <class T>
 std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkedImage<T>& image, const ChunkGrid& grid) {
   return write_compressed_chunks<T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
     const T* values = image.chunk(c);
-    range = {};
-    if (!values) {
-      const T zero{};
-      range = detail::value_range(&zero, 1);
-      return values;
-    }
+    range = range_in_extent(grid, c, values);
     // Beyond the extent an edge chunk holds zeros (never written): counted, not in the range.
-    for (std::size_t i = 0; i < grid.elements(); ++i) non_zero += values[i] != T{};
-    grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
-      detail::merge(range, detail::value_range(values + from, width));
-    });
+    if (values)
+      for (std::size_t i = 0; i < grid.elements(); ++i) non_zero += values[i] != T{};
     return values;
   });
 }
@@ -588,15 +596,7 @@ template <class T>
 std::optional<bool> range_of_shuffled_deflate_chunks(hid_t ds, ValueRange& range) {
   std::mutex merging;
   return for_each_decoded_chunk<T>(ds, [&](const ChunkGrid& grid, std::int64_t c, const T* values) {
-    ValueRange chunk_range;
-    if (!values) {
-      const T zero{};
-      chunk_range = value_range(&zero, 1);
-    } else {
-      grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
-        merge(chunk_range, value_range(values + from, width));
-      });
-    }
+    const ValueRange chunk_range = range_in_extent(grid, c, values);
     const std::lock_guard<std::mutex> lock(merging);
     merge(range, chunk_range);
   });
@@ -672,6 +672,43 @@ struct Writer::Impl {
   [[noreturn]] void io_fail(const std::string& what) const {
     throw IoError(fmt::format("{}: {}", tmp_path.string(), what));
   }
+
+  /// Creates dataset `path` of the layout for values of T and `shape` (with its groups), chunked
+  /// with shuffle + deflate when the layout compresses it (a non-empty 3-D image); `chunk`
+  /// receives the chunk shape (zeros: not chunked). Throws std::logic_error for a path that is
+  /// not in the layout, a wrong type or rank (a programming error), IoError when HDF5 fails.
+  template <class T>
+  Handle create_dataset(const std::string& path, const std::vector<std::size_t>& shape, std::array<hsize_t, 3>& chunk) {
+    const DatasetSpec* spec = schema->find(path);
+    if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
+    if (spec->dtype != dtype_for<T>())
+      throw std::logic_error(fmt::format("{} must be written as {}, not {}", path, to_string(spec->dtype),
+                                         to_string(dtype_for<T>())));
+    if (shape.size() != spec->shape.size())
+      throw std::logic_error(fmt::format("{} has rank {}, not {}", path, spec->shape.size(), shape.size()));
+    std::size_t count = 1;
+    for (std::size_t s : shape) count *= s;
+    const std::vector<hsize_t> dims(shape.begin(), shape.end());
+    Handle space(dims.empty() ? H5Screate(H5S_SCALAR)
+                              : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
+                 H5Sclose);
+    if (!create_parent_groups(file.get(), path)) io_fail("cannot create the groups of " + path);
+    Handle dcpl = untimed(H5P_DATASET_CREATE);
+    chunk = {0, 0, 0};
+    if (spec->compress && dims.size() == 3 && count > 0) {
+      const ChunkLayout layout({static_cast<std::int64_t>(dims[0]), static_cast<std::int64_t>(dims[1]),
+                                static_cast<std::int64_t>(dims[2])});
+      for (std::size_t a = 0; a < 3; ++a) chunk[a] = static_cast<hsize_t>(layout.chunk[a]);
+      H5Pset_chunk(dcpl.get(), 3, chunk.data());
+      H5Pset_shuffle(dcpl.get());
+      H5Pset_deflate(dcpl.get(), kDeflateLevel);
+    }
+    Handle ds(H5Dcreate2(file.get(), path.c_str(), detail::native_type(spec->dtype), space.get(), H5P_DEFAULT,
+                         dcpl.get(), H5P_DEFAULT),
+              H5Dclose);
+    if (!ds.valid()) io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
+    return ds;
+  }
 };
 
 Writer::Writer(const std::filesystem::path& final_path, FileKind kind, const Provenance& p)
@@ -704,44 +741,6 @@ Writer::~Writer() {
   }
 }
 
-namespace {
-/// Creates dataset `path` of the layout `schema` for values of T and `shape` (with its groups),
-/// chunked with shuffle + deflate when the layout compresses it (a non-empty 3-D image). Throws
-/// std::logic_error for a path that is not in the layout, a wrong type or rank (a programming
-/// error); nullopt handle when HDF5 fails. `chunk` receives the chunk shape (zeros: not chunked).
-template <class T>
-Handle create_dataset(hid_t file, const FileSchema& schema, FileKind kind, const std::string& path,
-                      const std::vector<std::size_t>& shape, std::array<hsize_t, 3>& chunk, bool& groups_ok) {
-  const DatasetSpec* spec = schema.find(path);
-  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
-  if (spec->dtype != dtype_for<T>())
-    throw std::logic_error(fmt::format("{} must be written as {}, not {}", path, to_string(spec->dtype),
-                                       to_string(dtype_for<T>())));
-  if (shape.size() != spec->shape.size())
-    throw std::logic_error(fmt::format("{} has rank {}, not {}", path, spec->shape.size(), shape.size()));
-  std::size_t count = 1;
-  for (std::size_t s : shape) count *= s;
-  const std::vector<hsize_t> dims(shape.begin(), shape.end());
-  Handle space(dims.empty() ? H5Screate(H5S_SCALAR)
-                            : H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
-               H5Sclose);
-  groups_ok = create_parent_groups(file, path);
-  if (!groups_ok) return Handle();
-  Handle dcpl = untimed(H5P_DATASET_CREATE);
-  chunk = {0, 0, 0};
-  if (spec->compress && dims.size() == 3 && count > 0) {
-    const ChunkLayout layout({static_cast<std::int64_t>(dims[0]), static_cast<std::int64_t>(dims[1]),
-                              static_cast<std::int64_t>(dims[2])});
-    for (std::size_t a = 0; a < 3; ++a) chunk[a] = static_cast<hsize_t>(layout.chunk[a]);
-    H5Pset_chunk(dcpl.get(), 3, chunk.data());
-    H5Pset_shuffle(dcpl.get());
-    H5Pset_deflate(dcpl.get(), kDeflateLevel);
-  }
-  return Handle(H5Dcreate2(file, path.c_str(), detail::native_type(spec->dtype), space.get(), H5P_DEFAULT, dcpl.get(),
-                           H5P_DEFAULT),
-                H5Dclose);
-}
-}  // namespace
 
 template <class T>
 void Writer::write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape) {
@@ -750,10 +749,7 @@ void Writer::write(const std::string& path, const std::vector<T>& data, const st
   if (count != data.size())
     throw std::logic_error(fmt::format("{}: {} values for a shape of {} elements", path, data.size(), count));
   std::array<hsize_t, 3> chunk{};
-  bool groups_ok = true;
-  Handle ds = create_dataset<T>(impl_->file.get(), *impl_->schema, impl_->kind, path, shape, chunk, groups_ok);
-  if (!groups_ok) impl_->io_fail("cannot create the groups of " + path);
-  if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
+  Handle ds = impl_->create_dataset<T>(path, shape, chunk);
   // The file holds exactly these values (memory and file type are the same native type): their
   // range is what commit() checks.
   if (chunk[0] > 0) {
@@ -774,10 +770,7 @@ void Writer::write(const std::string& path, const ChunkedImage<T>& image) {
   const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
                                           static_cast<std::size_t>(n[2])};
   std::array<hsize_t, 3> chunk{};
-  bool groups_ok = true;
-  Handle ds = create_dataset<T>(impl_->file.get(), *impl_->schema, impl_->kind, path, shape, chunk, groups_ok);
-  if (!groups_ok) impl_->io_fail("cannot create the groups of " + path);
-  if (!ds.valid()) impl_->io_fail(fmt::format("cannot create dataset {} (disk full?)", path));
+  Handle ds = impl_->create_dataset<T>(path, shape, chunk);
   if (chunk[0] == 0) {  // not a compressed image in the layout (or empty): written dense
     const std::vector<T> dense = image.to_dense();
     if (!dense.empty() && H5Dwrite(ds.get(), detail::native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, dense.data()) < 0)
