@@ -97,9 +97,6 @@ class ChunkedImage {
     touch_pages_in_parallel(values_.data(), values * sizeof(T));
     values_.resize(values);
   }
-  /// Every chunk stored: a dense image in chunk layout.
-  explicit ChunkedImage(const std::array<Index, 3>& shape_zyx)
-      : ChunkedImage(shape_zyx, std::vector<std::uint8_t>(static_cast<std::size_t>(ChunkLayout(shape_zyx).chunk_count()), 1)) {}
 
   const ChunkLayout& layout() const { return layout_; }
   const std::array<Index, 3>& shape() const { return layout_.shape; }

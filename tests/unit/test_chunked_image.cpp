@@ -62,7 +62,7 @@ TEST(ChunkedImage, AbsentChunksReadAsZeroAndCannotBeWritten) {
   expected[(9 * 70 + 65) * 70 + 3] = 7;
   EXPECT_EQ(dense, expected);
   // Equality is by value, whichever chunks are stored.
-  ChunkedImage<std::uint16_t> full(l.shape);
+  ChunkedImage<std::uint16_t> full(l.shape, std::vector<std::uint8_t>(stored.size(), 1));  // every chunk stored
   *full.find(9, 65, 3) = 7;
   EXPECT_TRUE(full == image);
   *full.find(0, 0, 0) = 1;
