@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <Eigen/Core>
+#include <fmt/format.h>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -55,13 +56,15 @@ class DeformationModule : public ::testing::Test {
            " --out " + (dir_ / "s0/deformation.h5").string();
   }
   std::string geometry_step(const fs::path& p, int n) {
-    const fs::path prev = dir_ / ("s" + std::to_string(n - 1)), cur = dir_ / ("s" + std::to_string(n));
+    // (fmt, not "s" + std::to_string(…): that raised GCC 12's false -Wrestrict.)
+    const fs::path prev = dir_ / fmt::format("s{}", n - 1), cur = dir_ / fmt::format("s{}", n);
     return kGeometry + " --params " + p.string() + " --step " + std::to_string(n) + " --geometry " +
            (prev / "geometry.h5").string() + " --deformation " + (prev / "deformation.h5").string() + " --out " +
            (cur / "geometry.h5").string();
   }
   std::string deformation_step(const fs::path& p, int n, const fs::path& out) {
-    const fs::path prev = dir_ / ("s" + std::to_string(n - 1)), cur = dir_ / ("s" + std::to_string(n));
+    // (fmt, not "s" + std::to_string(…): that raised GCC 12's false -Wrestrict.)
+    const fs::path prev = dir_ / fmt::format("s{}", n - 1), cur = dir_ / fmt::format("s{}", n);
     return kDeformation + " --params " + p.string() + " --step " + std::to_string(n) + " --deformation " +
            (prev / "deformation.h5").string() + " --geometry " + (cur / "geometry.h5").string() + " --out " +
            out.string();
