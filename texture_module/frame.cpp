@@ -51,8 +51,7 @@ Grid follow_field_of_view(const Grid& previous, Vec3 centroid) {
 }
 
 LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
-                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
-                       int threads) {
+                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats) {
   const ChunkLayout layout = image_layout(grid);
   std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
   const BodyBox box = body_box(body, grid);
@@ -66,8 +65,9 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
       stored[static_cast<std::size_t>(layout.chunk_of(iz, iy, ix))] = 1;
     }
   LabelImage labels(layout.shape, stored);
-  // M_b straight into the labels (no per-voxel tetrahedron is needed here).
-  stats.body_voxels = rasterize_body_mask(body, grid, box, labels, kBodyLabel, threads);
+  // M_b straight into the labels, by rays through the body's boundary surface (no per-voxel
+  // tetrahedron is needed here).
+  stats.body_voxels = rasterize_surface(boundary_surface(body), grid, labels, kBodyLabel);
 
   std::vector<std::size_t> order(branches.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;

@@ -56,11 +56,17 @@ inline ChunkLayout image_layout(const Grid& grid) { return ChunkLayout({grid.n[2
 /// branches in increasing label (so a mother branch keeps the voxels a side branch shares with
 /// it, because a side branch's id j is larger than its mother's, and of two crossing filopodia
 /// the one with the smaller k). `branch_voxels[b]` are the sorted voxels of branches[b]'s M_φ.
-/// M_b is rasterized from `body` straight into the image (rasterize_body_mask). Chunks are stored
+/// M_b is rasterized straight into the image from the body's boundary (boundary_surface,
+/// rasterize_surface): the voxel centres with non-zero winding number, which for a conforming
+/// mesh are the centres inside a tetrahedron (the definition of M_b, rasterize_tetrahedra) except
+/// a centre lying exactly on a boundary face, which the rays' half-open rule puts inside on a face
+/// where they leave the body and outside on one where they enter. Where boundary tetrahedra are
+/// inverted the surface folds, and the folded part counts once (winding 2 is inside, a fold back
+/// through the body is not a hole). This costs O(rows + voxels), against O(Σ tetrahedron rows)
+/// for the tetrahedra (11 against 2 ms a step on the overexpressing preset). Chunks are stored
 /// where the body's box (body_box) or a branch voxel is.
 LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
-                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats,
-                       int threads);
+                       const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats);
 
 /// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the

@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
 
 #include "common/parallel.h"
 
@@ -160,21 +163,6 @@ BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threa
   return out;
 }
 
-std::int64_t rasterize_body_mask(const TetMesh& mesh, const Grid& grid, const BodyBox& body, ChunkedImage<std::uint16_t>& image,
-                                 std::uint16_t value, int threads) {
-  const auto& o = body.offset;
-  std::int64_t clipped = 0;
-  // Distinct z-slabs write distinct voxels, so the workers never write the same value twice.
-  return for_each_inside_voxel(
-      mesh, grid, body, threads, clipped,
-      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz) {
-        return image.value(iz + o[2], iy + o[1], ix + o[0]) == value;
-      },
-      [&](std::int64_t ix, std::int64_t iy, std::int64_t iz, std::int32_t) {
-        *image.find(iz + o[2], iy + o[1], ix + o[0]) = value;
-      });
-}
-
 namespace {
 
 /// Edge function of the (y, z)-projected edge p→q at s, exactly antisymmetric in p and q
@@ -200,9 +188,11 @@ struct Crossing {
   bool operator<(const Crossing& o) const { return row != o.row ? row < o.row : x < o.x; }
 };
 
-}  // namespace
-
-std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid) {
+/// Calls run(iz, iy, x0, x1) for every run [x0, x1] of voxel centres of `grid` in row (iy, iz)
+/// with non-zero winding number with respect to `s` (see rasterize_surface), rows in ascending
+/// (iz, iy) order, the runs of a row disjoint and in ascending x.
+template <class Run>
+void for_each_inside_run(const Surface& s, const Grid& grid, Run&& run) {
   std::vector<Crossing> crossings;
   for (const auto& tri : s.triangles) {
     Vec3 v[3];
@@ -235,25 +225,85 @@ std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid) 
       }
   }
   std::sort(crossings.begin(), crossings.end());
-  std::vector<std::int64_t> out;
   for (std::size_t i = 0; i < crossings.size();) {
     std::size_t j = i;
     while (j < crossings.size() && crossings[j].row == crossings[i].row) ++j;
     int winding = 0;
+    std::int64_t next = 0;  // the first voxel of the row not yet in a run
     for (std::size_t k = i; k + 1 < j; ++k) {
+      const bool entering = winding == 0;
       winding += crossings[k].sign;
       if (winding == 0) continue;
-      // Voxel centres strictly after crossing k and at or before crossing k+1.
-      const std::int64_t a = std::max<std::int64_t>(0, last_at_or_below(crossings[k].x) + 1);
+      // Voxel centres between crossings k and k+1, a centre on the surface counted inside (as
+      // a centre on a tetrahedron's face is in M_b), each once.
+      const std::int64_t a = std::max(next, entering ? first_at_or_above(crossings[k].x) : last_at_or_below(crossings[k].x) + 1);
       const std::int64_t b = std::min<std::int64_t>(grid.n[0] - 1, last_at_or_below(crossings[k + 1].x));
-      const std::int64_t base = crossings[i].row * grid.n[0];
-      for (std::int64_t ix = a; ix <= b; ++ix) out.push_back(base + ix);
+      if (a <= b) {
+        run(crossings[i].row / grid.n[1], crossings[i].row % grid.n[1], a, b);
+        next = b + 1;
+      }
     }
     i = j;
   }
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
+}
+
+}  // namespace
+
+std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid) {
+  std::vector<std::int64_t> out;  // ascending: rows ascend, and a row's runs are disjoint and ascend
+  for_each_inside_run(s, grid, [&](std::int64_t iz, std::int64_t iy, std::int64_t x0, std::int64_t x1) {
+    const std::int64_t base = (iz * grid.n[1] + iy) * grid.n[0];
+    for (std::int64_t ix = x0; ix <= x1; ++ix) out.push_back(base + ix);
+  });
   return out;
+}
+
+std::int64_t rasterize_surface(const Surface& s, const Grid& grid, ChunkedImage<std::uint16_t>& image,
+                               std::uint16_t value) {
+  const std::int64_t chunk_x = image.layout().chunk[2];
+  std::int64_t inside = 0;
+  for_each_inside_run(s, grid, [&](std::int64_t iz, std::int64_t iy, std::int64_t x0, std::int64_t x1) {
+    inside += x1 - x0 + 1;
+    for (std::int64_t x = x0; x <= x1;) {  // one fill per chunk the run crosses
+      const std::int64_t end = std::min(x1 + 1, (x / chunk_x + 1) * chunk_x);
+      std::uint16_t* p = image.find(iz, iy, x);
+      if (!p) throw std::logic_error("rasterize_surface: a voxel inside the surface is in an absent chunk");
+      std::fill(p, p + (end - x), value);
+      x = end;
+    }
+  });
+  return inside;
+}
+
+Surface boundary_surface(const TetMesh& mesh) {
+  Surface s;
+  s.vertices = mesh.vertices;
+  if (mesh.vertices.size() >= (std::size_t{1} << 21))
+    throw std::invalid_argument(fmt::format("boundary_surface: {} vertices, at most 2^21 are supported", mesh.vertices.size()));
+  // A face is on the boundary when exactly one tetrahedron has it: the faces' sorted vertex
+  // triples packed in 63 bits, sorted with their (tetrahedron, face) in the low bits of a second word.
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // outward for positive tets
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> faces;
+  faces.reserve(4 * mesh.tets.size());
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t)
+    for (std::uint32_t f = 0; f < 4; ++f) {
+      std::array<std::uint64_t, 3> k;
+      for (int i = 0; i < 3; ++i) k[static_cast<std::size_t>(i)] = static_cast<std::uint64_t>(mesh.tets[t][static_cast<std::size_t>(kFace[f][i])]);
+      std::sort(k.begin(), k.end());
+      faces.emplace_back((k[0] << 42) | (k[1] << 21) | k[2], static_cast<std::uint32_t>(4 * t + f));
+    }
+  std::sort(faces.begin(), faces.end());
+  for (std::size_t i = 0; i < faces.size();) {
+    std::size_t j = i + 1;
+    while (j < faces.size() && faces[j].first == faces[i].first) ++j;
+    if (j - i == 1) {
+      const auto& q = mesh.tets[faces[i].second / 4];
+      const int* f = kFace[faces[i].second % 4];
+      s.triangles.push_back({q[static_cast<std::size_t>(f[0])], q[static_cast<std::size_t>(f[1])], q[static_cast<std::size_t>(f[2])]});
+    }
+    i = j;
+  }
+  return s;
 }
 
 namespace {

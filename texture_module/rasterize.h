@@ -57,13 +57,6 @@ struct BodyRaster : BodyBox {
 /// decided by the exact barycentric test. In parallel over z-slabs; cost O(Σ rows + inside voxels).
 /// Degenerate tetrahedra (|V| < 1e-18 µm³) are skipped.
 BodyRaster rasterize_tetrahedra(const TetMesh& mesh, const Grid& grid, int threads);
-/// M_b written straight into a [z][y][x] image of the grid: `value` at every voxel of M_b (same
-/// rule and algorithm as rasterize_tetrahedra, without the per-voxel tetrahedron); the chunks
-/// meeting `body` (body_box(mesh, grid)) must be stored, and no voxel of M_b may hold `value`
-/// already. Returns the number of voxels of M_b.
-std::int64_t rasterize_body_mask(const TetMesh& mesh, const Grid& grid, const BodyBox& body,
-                                 ChunkedImage<std::uint16_t>& image, std::uint16_t value, int threads);
-
 /// A closed, consistently outward-oriented triangle surface (vertices µm, triangles indices).
 struct Surface {
   std::vector<Vec3> vertices;
@@ -75,6 +68,17 @@ struct Surface {
 /// watertight surface gives an exact parity; self-overlapping surfaces (sharp bends) give their
 /// union because the winding number, not the parity, is used. Parts outside the grid are dropped.
 std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid);
+/// The same voxels written into a [z][y][x] image of the grid: `value` at each (their chunks
+/// must be stored). Returns their number. O(rows crossed + inside voxels).
+std::int64_t rasterize_surface(const Surface& s, const Grid& grid, ChunkedImage<std::uint16_t>& image,
+                               std::uint16_t value);
+
+/// The boundary of a tetrahedral mesh: its faces that belong to one tetrahedron only, oriented
+/// outward for positively oriented tetrahedra (vertex order {1,2,3}, {0,3,2}, {0,1,3}, {0,2,1}),
+/// on the mesh's vertices. For a conforming mesh without inverted tetrahedra, the voxel centres
+/// inside it are those inside a tetrahedron, up to centres lying exactly on the boundary (see
+/// label_image). At most 2^21 vertices (std::invalid_argument otherwise). O(n log n).
+Surface boundary_surface(const TetMesh& mesh);
 
 /// Euclidean distance from each voxel centre of `mask` (non-zero) to the nearest voxel centre
 /// outside it, in µm (0 outside), by the exact separable transform of Felzenszwalb & Huttenlocher

@@ -24,11 +24,21 @@ TetMesh ellipsoid_mesh(double a, double b, double c, int cells, Vec3 centre, con
     for (int j = 0; j < cells; ++j)
       for (int i = 0; i < cells; ++i)
         for (const auto& perm : perms) {
-          int x[3] = {i, j, k};
+          // From the cell's corner nearest the centre towards the farthest, so that the six
+          // tetrahedra share the cell's radial diagonal (with a tangential one, the radial map
+          // folds the cube's corner cells into inverted tetrahedra). Reflecting the Kuhn
+          // triangulation per axis keeps every face's triangulation, so the mesh stays conforming.
+          const int cell[3] = {i, j, k};
+          int x[3], step[3];
+          for (int a = 0; a < 3; ++a) {
+            const bool negative = 2 * cell[a] + 1 < cells;
+            x[a] = negative ? cell[a] + 1 : cell[a];
+            step[a] = negative ? -1 : +1;
+          }
           std::array<std::int32_t, 4> t;
           t[0] = id(x[0], x[1], x[2]);
           for (int s = 0; s < 3; ++s) {
-            ++x[perm[s]];
+            x[perm[s]] += step[perm[s]];
             t[static_cast<std::size_t>(s + 1)] = id(x[0], x[1], x[2]);
           }
           m.tets.push_back(t);

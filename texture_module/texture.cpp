@@ -39,7 +39,7 @@ void finish_frame(TextureFrame& f, const TetMesh& mesh, const std::vector<Branch
   }
   f.times.filopodia = seconds_since(t0);
   t0 = clock::now();
-  f.labels = label_image(mesh, branches, voxels, f.grid, f.stats, threads);
+  f.labels = label_image(mesh, branches, voxels, f.grid, f.stats);
   f.times.labels = seconds_since(t0);
   t0 = clock::now();
   f.phantom = phantom_counts(f.body, mesh, f.filopodium_positions, f.grid, f.labels, f.stats, threads);

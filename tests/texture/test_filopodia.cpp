@@ -147,7 +147,11 @@ TEST(Labels, DisjointAndConsistentWithTheGeometry) {
   p.texture.margin_um = 0.3;
   p.texture.reach_xy_um = 0.2;
   p.texture.reach_z_um = 0.2;
-  const TetMesh body = ellipsoid_mesh(2.0, 1.5, 1.0, 6);
+  // Vertices off the grid's lattice (the grid is centred on the body's centroid, on which the
+  // symmetric ellipsoid's poles fall): no voxel centre on the body's surface, where M_b by rays
+  // (label_image) and by tetrahedra may differ, as for a ray grazing a pole.
+  TetMesh body = ellipsoid_mesh(2.0, 1.5, 1.0, 6);
+  for (Vec3& v : body.vertices) v = v + 0.01 * Vec3{std::sin(3.1 * v.y), std::cos(2.3 * v.z), std::sin(1.7 * v.x)};
   filogen::testing::TempDir dir("filogen-texture");
   // The base at x = 1.8 lies inside the body (the polyhedron reaches x ≈ 2).
   auto nodes = tree();

@@ -68,6 +68,40 @@ TEST(RasterizeTetrahedra, EachInsideVoxelCentreIsInItsTetrahedronAndResultIsThre
   EXPECT_GT(checked, 1000);
 }
 
+// The later steps' M_b, by rays through the boundary surface, against the definition (voxel
+// centres inside a tetrahedron) on a rough, deformed ellipsoid whose vertices are off the grid's
+// lattice, so no centre lies on a face and the two must agree voxel for voxel.
+TEST(RasterizeSurface, BodyBoundaryGivesTheVoxelsOfTheTetrahedra) {
+  TetMesh mesh = ellipsoid_mesh(3.0, 2.0, 1.5, 10, {0.3, -0.2, 0.1}, [](Vec3 d) {
+    return 1.0 + 0.1 * std::sin(3.0 * std::atan2(d.y, d.x)) * (1.0 - d.z * d.z);
+  });
+  for (Vec3& v : mesh.vertices) v = v + 0.15 * Vec3{std::sin(0.7 * v.y), std::cos(0.5 * v.x), std::sin(0.4 * v.x * v.y)};
+  const Grid g = box_grid({-3.6, -2.8, -1.9}, {3.8, 2.5, 2.1}, 0.07);
+  const BodyRaster tets = rasterize_tetrahedra(mesh, g, 2);
+  const Surface surface = boundary_surface(mesh);
+  const std::vector<std::int64_t> rays = rasterize_surface(surface, g);
+  std::vector<std::int64_t> expected;
+  for (std::int64_t v = 0; v < g.size(); ++v)
+    if (tets.tet_of(v, g) >= 0) expected.push_back(v);
+  EXPECT_EQ(rays, expected);
+  EXPECT_GT(expected.size(), 10000u);
+  // Closed and outward: the divergence theorem gives the mesh volume from the triangles.
+  double enclosed = 0.0;
+  for (const auto& t : surface.triangles)
+    enclosed += dot(surface.vertices[static_cast<std::size_t>(t[0])],
+                    cross(surface.vertices[static_cast<std::size_t>(t[1])], surface.vertices[static_cast<std::size_t>(t[2])])) / 6.0;
+  EXPECT_NEAR(enclosed / mesh.volume(), 1.0, 1e-12);
+  // The image form writes the same voxels.
+  std::vector<std::uint8_t> all(static_cast<std::size_t>(ChunkLayout({g.n[2], g.n[1], g.n[0]}).chunk_count()), 1);
+  ChunkedImage<std::uint16_t> image({g.n[2], g.n[1], g.n[0]}, all);
+  EXPECT_EQ(rasterize_surface(surface, g, image, 50), static_cast<std::int64_t>(expected.size()));
+  const std::vector<std::uint16_t> dense = image.to_dense();
+  std::vector<std::int64_t> written;
+  for (std::size_t v = 0; v < dense.size(); ++v)
+    if (dense[v] == 50) written.push_back(static_cast<std::int64_t>(v));
+  EXPECT_EQ(written, expected);
+}
+
 TEST(Locate, WalkFindsTheTetrahedronAndAPointOutsideEveryTetrahedronGivesMinusOne) {
   const TetMesh mesh = ellipsoid_mesh(2.0, 1.5, 1.0, 5);
   const auto nb = face_neighbours(mesh);
