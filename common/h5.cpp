@@ -17,6 +17,11 @@
 #include <mutex>
 #include <stdexcept>
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include "common/atomic_file.h"
 #include "common/deflate_rle.h"
 #include "common/error.h"
@@ -369,22 +374,30 @@ bool has_content(const Bytef* q, std::size_t n) {
 //   mostly non-zero chunks, at 0.55 against 0.52 MB; when not, the split coding.
 bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
                    std::size_t non_zero, std::vector<unsigned char>& out) {
+  // Coded into per-thread scratch of the coder's bound, then copied out at its real size (a few
+  // KB): sizing `out` to the bound (~130 KB) zeroed that much per chunk, and its fresh pages
+  // each batch.
+  thread_local std::vector<unsigned char> scratch;
+  auto at_least = [](std::size_t bytes) -> unsigned char* {
+    if (scratch.size() < bytes) scratch.resize(bytes);
+    return scratch.data();
+  };
+  auto finish = [&](std::size_t size) { out.assign(scratch.data(), scratch.data() + size); };
   const std::size_t plane = elements;
   std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib in the split coding
   for (std::size_t b = 0; b < value_bytes; ++b)
     if (has_content(shuffled.data() + b * plane, plane)) zlib_planes = b + 1;
   if (zlib_planes == 0) {
-    out.resize(deflate_rle_fixed_bound(shuffled.size()));
-    out.resize(deflate_rle_fixed(shuffled.data(), shuffled.size(), out.data()));
+    finish(deflate_rle_fixed(shuffled.data(), shuffled.size(), at_least(deflate_rle_fixed_bound(shuffled.size()))));
     return true;
   }
   if (2 * zlib_planes >= value_bytes && 2 * non_zero > elements) {
     libdeflate_compressor* compressor = thread_compressor();
     if (!compressor) return false;
-    out.resize(libdeflate_zlib_compress_bound(compressor, shuffled.size()));
-    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), out.data(), out.size());
+    const std::size_t bound = libdeflate_zlib_compress_bound(compressor, shuffled.size());
+    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), at_least(bound), bound);
     if (size == 0) return false;
-    out.resize(size);
+    finish(size);
     return true;
   }
   const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
@@ -402,20 +415,21 @@ bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t eleme
   thread_local Stream per_thread;
   if (!per_thread.ready || deflateReset(&per_thread.z) != Z_OK) return false;
   z_stream& stream = per_thread.z;
-  out.resize(deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4);
+  const std::size_t bound = deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4;
+  unsigned char* coded = at_least(bound);
   stream.next_in = const_cast<Bytef*>(shuffled.data());  // zlib reads its input only
   stream.avail_in = static_cast<uInt>(zlib_bytes);
-  stream.next_out = out.data();
-  stream.avail_out = static_cast<uInt>(out.size());
+  stream.next_out = coded;
+  stream.avail_out = static_cast<uInt>(bound);
   const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
   const bool ok = rest > 0 ? status == Z_OK && stream.avail_in == 0 : status == Z_STREAM_END;
   std::size_t size = stream.total_out;
   if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
-    size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, out.data() + size);
+    size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, coded + size);
     const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
-    for (int shift = 24; shift >= 0; shift -= 8) out[size++] = static_cast<Bytef>(adler >> shift);
+    for (int shift = 24; shift >= 0; shift -= 8) coded[size++] = static_cast<Bytef>(adler >> shift);
   }
-  out.resize(size);
+  finish(size);
   return ok;
 }
 
@@ -621,10 +635,54 @@ bool read_all_as_float(hid_t ds, Dtype dtype, float* out) {
   return H5Dread(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) >= 0;
 }
 
+template <class T>
+std::optional<Mapped> map_values(hid_t ds) {
+  const std::vector<hsize_t> dims = dims_of(ds);
+  std::size_t count = 1;
+  for (hsize_t d : dims) count *= static_cast<std::size_t>(d);
+  const std::size_t bytes = count * sizeof(T);
+  if (bytes < kMinMappedBytes) return std::nullopt;
+  Handle plist(H5Dget_create_plist(ds), H5Pclose);
+  if (!plist.valid() || H5Pget_layout(plist.get()) != H5D_CONTIGUOUS || H5Pget_nfilters(plist.get()) != 0 ||
+      H5Pget_external_count(plist.get()) != 0)
+    return std::nullopt;
+  Handle type(H5Dget_type(ds), H5Tclose);
+  if (!type.valid() || H5Tequal(type.get(), native_type(dtype_for<T>())) <= 0) return std::nullopt;
+  const haddr_t offset = H5Dget_offset(ds);
+  if (offset == HADDR_UNDEF || offset % alignof(T) != 0 || H5Dget_storage_size(ds) != bytes) return std::nullopt;
+  // The file that holds the dataset (an external link's target), and no user block: then the
+  // offset is from the start of the file.
+  Handle file(H5Iget_file_id(ds), H5Fclose);
+  Handle fcpl(file.valid() ? H5Fget_create_plist(file.get()) : -1, H5Pclose);
+  hsize_t user_block = 1;
+  if (!fcpl.valid() || H5Pget_userblock(fcpl.get(), &user_block) < 0 || user_block != 0) return std::nullopt;
+  const ssize_t name_length = H5Fget_name(ds, nullptr, 0);
+  if (name_length <= 0) return std::nullopt;
+  std::string name(static_cast<std::size_t>(name_length), '\0');
+  if (H5Fget_name(ds, name.data(), name.size() + 1) != name_length) return std::nullopt;
+  const int fd = ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return std::nullopt;
+  struct stat st {};
+  const auto page = static_cast<haddr_t>(::sysconf(_SC_PAGESIZE));
+  const haddr_t start = offset - offset % page, length = offset + bytes - start;
+  void* base = MAP_FAILED;
+  if (::fstat(fd, &st) == 0 && static_cast<haddr_t>(st.st_size) >= offset + bytes)
+    base = ::mmap(nullptr, length, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, static_cast<off_t>(start));
+  ::close(fd);
+  if (base == MAP_FAILED) return std::nullopt;
+  Mapped m;
+  m.mapping = std::shared_ptr<const void>(base, [length](const void* p) { ::munmap(const_cast<void*>(p), length); });
+  m.data = static_cast<const unsigned char*>(base) + (offset - start);
+  m.count = count;
+  m.dtype = dtype_for<T>();
+  return m;
+}
+
 #define FILOGEN_READ_ALL(T)                                                     \
   template std::optional<bool> read_shuffled_deflate_chunks<T, T>(hid_t, T*);  \
   template std::optional<bool> range_of_shuffled_deflate_chunks<T>(hid_t, ValueRange&); \
-  template bool read_all(hid_t, T*);
+  template bool read_all(hid_t, T*);                                           \
+  template std::optional<Mapped> map_values<T>(hid_t);
 FILOGEN_READ_ALL(double)
 FILOGEN_READ_ALL(float)
 FILOGEN_READ_ALL(std::int64_t)
@@ -743,7 +801,7 @@ Writer::~Writer() {
 
 
 template <class T>
-void Writer::write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape) {
+void Writer::write(const std::string& path, std::span<const T> data, const std::vector<std::size_t>& shape) {
   std::size_t count = 1;
   for (std::size_t s : shape) count *= s;
   if (count != data.size())
@@ -788,13 +846,13 @@ template void Writer::write(const std::string&, const ChunkedImage<std::uint16_t
 template void Writer::write(const std::string&, const ChunkedImage<std::uint8_t>&);
 template void Writer::write(const std::string&, const ChunkedImage<float>&);
 
-template void Writer::write(const std::string&, const std::vector<double>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<float>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<std::int64_t>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<std::int32_t>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<std::uint32_t>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<std::uint16_t>&, const std::vector<std::size_t>&);
-template void Writer::write(const std::string&, const std::vector<std::uint8_t>&, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const double>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const float>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const std::int64_t>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const std::int32_t>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const std::uint32_t>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const std::uint16_t>, const std::vector<std::size_t>&);
+template void Writer::write(const std::string&, std::span<const std::uint8_t>, const std::vector<std::size_t>&);
 
 void Writer::link(const std::string& path, const std::filesystem::path& target_file) {
   if (!impl_->schema->find(path))
@@ -856,6 +914,23 @@ void Writer::commit() {
   commit_file(impl_->tmp_path, impl_->final_path);
   impl_->committed = true;
 }
+
+namespace {
+/// Calls f(values, count) with the mapped values in their type.
+template <class F>
+auto with_values_of(const detail::Mapped& m, F&& f) {
+  switch (m.dtype) {
+    case Dtype::float64: return f(static_cast<const double*>(m.data), m.count);
+    case Dtype::float32: return f(static_cast<const float*>(m.data), m.count);
+    case Dtype::int64: return f(static_cast<const std::int64_t*>(m.data), m.count);
+    case Dtype::int32: return f(static_cast<const std::int32_t*>(m.data), m.count);
+    case Dtype::uint32: return f(static_cast<const std::uint32_t*>(m.data), m.count);
+    case Dtype::uint16: return f(static_cast<const std::uint16_t*>(m.data), m.count);
+    case Dtype::uint8: return f(static_cast<const std::uint8_t*>(m.data), m.count);
+    default: throw std::logic_error("with_values_of: not a numeric dtype");
+  }
+}
+}  // namespace
 
 // ---------------------------------------------------------------------------------------------
 struct Reader::Impl {
@@ -967,8 +1042,39 @@ Array<T> Reader::read(const std::string& path) const {
   if (spec->dtype != dtype_for<T>())
     throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
   return impl_->read_dataset<T>(
-      *spec, [](detail::Buffer& kept) { return std::move(std::get<std::vector<T>>(kept)); },
+      *spec,
+      [](detail::Buffer& kept) {
+        if (const auto* mapped = std::get_if<detail::Mapped>(&kept)) {
+          const T* values = static_cast<const T*>(mapped->data);
+          return std::vector<T>(values, values + mapped->count);
+        }
+        return std::move(std::get<std::vector<T>>(kept));
+      },
       [](hid_t ds, T* out) { return detail::read_all(ds, out); });
+}
+
+template <class T>
+View<T> Reader::view(const std::string& path) const {
+  const DatasetSpec* spec = schema(impl_->kind).find(path);
+  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
+  if (spec->dtype != dtype_for<T>())
+    throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
+  View<T> v;
+  if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
+    if (auto* mapped = std::get_if<detail::Mapped>(&kept->second)) {
+      v.values = std::span<const T>(static_cast<const T*>(mapped->data), mapped->count);
+      v.storage = std::move(mapped->mapping);
+      impl_->retained.erase(kept);
+      for (const DatasetSummary& d : impl_->summary.datasets)
+        if (d.path == path) v.shape.assign(d.shape.begin(), d.shape.end());
+      return v;
+    }
+  }
+  auto owned = std::make_shared<Array<T>>(read<T>(path));
+  v.shape = owned->shape;
+  v.values = std::span<const T>(owned->data);
+  v.storage = std::move(owned);
+  return v;
 }
 
 Array<float> Reader::read_as_float(const std::string& path) const {
@@ -978,11 +1084,26 @@ Array<float> Reader::read_as_float(const std::string& path) const {
   return impl_->read_dataset<float>(
       *spec,
       [](detail::Buffer& kept) {
-        return std::visit([](const auto& values) { return std::vector<float>(values.begin(), values.end()); }, kept);
+        return std::visit(
+            [](const auto& values) {
+              if constexpr (std::is_same_v<std::decay_t<decltype(values)>, detail::Mapped>) {
+                return with_values_of(values, [](const auto* v, std::size_t n) { return std::vector<float>(v, v + n); });
+              } else {
+                return std::vector<float>(values.begin(), values.end());
+              }
+            },
+            kept);
       },
       [dtype = spec->dtype](hid_t ds, float* out) { return detail::read_all_as_float(ds, dtype, out); });
 }
 
+template View<double> Reader::view(const std::string&) const;
+template View<float> Reader::view(const std::string&) const;
+template View<std::int64_t> Reader::view(const std::string&) const;
+template View<std::int32_t> Reader::view(const std::string&) const;
+template View<std::uint32_t> Reader::view(const std::string&) const;
+template View<std::uint16_t> Reader::view(const std::string&) const;
+template View<std::uint8_t> Reader::view(const std::string&) const;
 template Array<double> Reader::read(const std::string&) const;
 template Array<float> Reader::read(const std::string&) const;
 template Array<std::int64_t> Reader::read(const std::string&) const;

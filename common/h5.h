@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -42,6 +43,18 @@ struct Array {
   std::size_t dim(std::size_t i) const { return shape.at(i); }
 };
 
+/// A read-only view of a dataset's values with what holds them alive: the file's own pages,
+/// mapped, for a large uncompressed dataset (h5::detail::map_values), or a buffer read from the
+/// file. Copies share the values.
+template <class T>
+struct View {
+  std::vector<std::size_t> shape;
+  std::span<const T> values;
+  std::shared_ptr<const void> storage;
+
+  std::size_t size() const { return values.size(); }
+};
+
 class Writer {
  public:
   /// Starts "<final_path>.tmp" for a file of `kind` with the given provenance.
@@ -54,7 +67,11 @@ class Writer {
   /// `data` its element type; intermediate groups are created. Throws std::logic_error for a
   /// path that is not in the layout or a wrong type (a programming error).
   template <class T>
-  void write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape);
+  void write(const std::string& path, std::span<const T> data, const std::vector<std::size_t>& shape);
+  template <class T>
+  void write(const std::string& path, const std::vector<T>& data, const std::vector<std::size_t>& shape) {
+    write(path, std::span<const T>(data), shape);
+  }
   /// Writes a 3-D image dataset ([z][y][x]) from its stored chunks (common/chunked_image.h): they
   /// are compressed in place and its absent chunks are left unallocated, read as 0. The file is
   /// the one write(path, image.to_dense(), shape) would give. Same checks as above.
@@ -116,6 +133,12 @@ class Reader {
   /// moves out the copy validation kept (no I/O); a later read of the same path reads the file.
   template <class T>
   Array<T> read(const std::string& path) const;
+  /// The values of a dataset as read<T>() gives them, without a copy where validation mapped
+  /// them from the file (a large uncompressed dataset: no fresh memory, no copy); else read<T>()'s
+  /// array, held by the view. Same checks and errors; the first view or read hands the kept
+  /// values out, as read<T>() does.
+  template <class T>
+  View<T> view(const std::string& path) const;
   /// Reads a numeric dataset converted to float as it is decoded, e.g. the uint32 counts of
   /// /phantom for the microscope: no copy in the file's type is made. Integers above 2^24 round
   /// to the nearest float. Checks and errors as read<T>().

@@ -11,6 +11,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
 #include <set>
 #include <optional>
 #include <utility>
@@ -163,10 +164,29 @@ bool read_all(hid_t ds, T* out);
 /// converts as it places the values, anything else by HDF5's own conversion.
 bool read_all_as_float(hid_t ds, Dtype dtype, float* out);
 
-/// A whole numeric dataset in its native type.
+/// The values of a dataset mapped read-only from its file (map_values): `count` values of the
+/// dataset's native type at `data`, valid while `mapping` lives.
+struct Mapped {
+  std::shared_ptr<const void> mapping;
+  const void* data = nullptr;
+  std::size_t count = 0;
+  Dtype dtype = Dtype::float64;
+};
+/// Maps dataset `ds`'s values (native type T) from its file when that is possible and pays: at
+/// least kMinMappedBytes, stored contiguous (no chunks, no filters, no external storage),
+/// allocated, in the machine's byte order and type, aligned, in a file without a user block.
+/// Pages of a file that is in the page cache are then shared, not copied: no fresh memory is
+/// zeroed and no copy is made (32 MB of particle carriers per texture step). nullopt otherwise
+/// (the caller reads the values). The file must not shrink while mapped: filogen's files are
+/// written to a temporary name and renamed into place, never rewritten.
+inline constexpr std::size_t kMinMappedBytes = std::size_t{1} << 22;
+template <class T>
+std::optional<Mapped> map_values(hid_t ds);
+
+/// A whole numeric dataset in its native type, read or mapped.
 using Buffer = std::variant<std::vector<double>, std::vector<float>, std::vector<std::int64_t>,
                             std::vector<std::int32_t>, std::vector<std::uint32_t>, std::vector<std::uint16_t>,
-                            std::vector<std::uint8_t>>;
+                            std::vector<std::uint8_t>, Mapped>;
 
 /// How validate_file() obtains the values it checks (index ranges, finiteness, min/max).
 struct ValueSource {

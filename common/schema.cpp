@@ -289,6 +289,13 @@ class Validator {
       for (hsize_t d : dims) count *= d;
       if (count == 0) return true;
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
+      if (keep && values_.retain) {
+        if (std::optional<h5::detail::Mapped> mapped = h5::detail::map_values<T>(ds)) {
+          r = value_range_on_all_threads(static_cast<const T*>(mapped->data), mapped->count);
+          (*values_.retain)[spec.path] = std::move(*mapped);
+          return true;
+        }
+      }
       if (keep || dims.empty()) {
         std::vector<T> all;
         all.reserve(count);

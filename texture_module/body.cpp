@@ -47,10 +47,14 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
                                   const BodyRaster& raster, const std::vector<float>& image, double quantization,
                                   std::uint64_t seed, int threads, SeedingStats& stats) {
   const Grid& box = raster.box;
-  std::vector<BodyParticles> slices(static_cast<std::size_t>(box.n[2]));
+  struct Carriers {
+    std::vector<std::int32_t> tet;
+    std::vector<float> barycentric;
+  };
+  std::vector<Carriers> slices(static_cast<std::size_t>(box.n[2]));
   std::vector<std::int64_t> at_centre(slices.size(), 0);
   parallel_for(box.n[2], threads, [&](std::int64_t iz) {
-    BodyParticles& out = slices[static_cast<std::size_t>(iz)];
+    Carriers& out = slices[static_cast<std::size_t>(iz)];
     Rng rng(seed, "texture-body", 0, static_cast<std::uint64_t>(iz + raster.offset[2]));
     auto push = [&](std::int32_t t, const std::array<double, 4>& l) {
       out.tet.push_back(t);
@@ -85,9 +89,9 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
         }
       }
   });
-  BodyParticles all;
+  Carriers all;
   std::size_t n = 0;
-  for (const auto& s : slices) n += s.size();
+  for (const auto& s : slices) n += s.tet.size();
   reserve_huge(all.tet, n);
   reserve_huge(all.barycentric, 4 * n);
   for (auto& s : slices) {
@@ -97,7 +101,7 @@ BodyParticles seed_body_particles(const TetMesh& mesh, const std::vector<std::ar
   stats.particles = static_cast<std::int64_t>(n);
   stats.at_centre = 0;
   for (auto a : at_centre) stats.at_centre += a;
-  return all;
+  return BodyParticles::owning(std::move(all.tet), std::move(all.barycentric));
 }
 
 std::vector<float> particle_positions(const BodyParticles& particles, const TetMesh& mesh, int threads) {

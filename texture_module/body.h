@@ -4,6 +4,8 @@
 #pragma once
 #include <array>
 #include <cstdint>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -20,10 +22,26 @@ namespace filogen::texture {
 /// carriers (tet, barycentric) never change after seeding, so only step 0's texture.h5 stores them
 /// (schemas/texture.toml); positions are not stored, in files or in memory: the phantom bins each
 /// particle at its position in the step's mesh as it computes it (frame.h, phantom_counts).
+/// The carriers are read-only: later steps view step 0's file's pages (h5::Reader::view maps
+/// them), so a step makes no copy of its 32 MB; copies of a BodyParticles share them.
 struct BodyParticles {
-  std::vector<std::int32_t> tet;      ///< [n] carrying tetrahedron
-  std::vector<float> barycentric;     ///< [n][4] λ, Σ = 1, all in [0, 1]
+  std::span<const std::int32_t> tet;   ///< [n] carrying tetrahedron
+  std::span<const float> barycentric;  ///< [n][4] λ, Σ = 1, all in [0, 1]
+  /// What `tet` and `barycentric` view: vectors made at seeding, or a file's mapped pages.
+  std::shared_ptr<const void> tet_storage, barycentric_storage;
+
   std::size_t size() const { return tet.size(); }
+  /// Particles owning their carriers (seeding, tests).
+  static BodyParticles owning(std::vector<std::int32_t> tet, std::vector<float> barycentric) {
+    BodyParticles b;
+    auto t = std::make_shared<const std::vector<std::int32_t>>(std::move(tet));
+    auto l = std::make_shared<const std::vector<float>>(std::move(barycentric));
+    b.tet = *t;
+    b.barycentric = *l;
+    b.tet_storage = std::move(t);
+    b.barycentric_storage = std::move(l);
+    return b;
+  }
 };
 
 /// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by its sum,

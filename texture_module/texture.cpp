@@ -115,9 +115,14 @@ Grid read_grid(const h5::Reader& r, const std::string& what) {
 }
 
 BodyParticles read_body_particles(const h5::Reader& r) {
+  // Views: step 0's file's pages, mapped (no copy, no fresh memory).
+  h5::View<std::int32_t> tet = r.view<std::int32_t>("/particles/body/tetrahedron");
+  h5::View<float> barycentric = r.view<float>("/particles/body/barycentric");
   BodyParticles b;
-  b.tet = r.read<std::int32_t>("/particles/body/tetrahedron").data;
-  b.barycentric = r.read<float>("/particles/body/barycentric").data;
+  b.tet = tet.values;
+  b.barycentric = barycentric.values;
+  b.tet_storage = std::move(tet.storage);
+  b.barycentric_storage = std::move(barycentric.storage);
   return b;
 }
 

@@ -149,8 +149,8 @@ TEST(BodyTexture, ParticleCountIsTheSumOfCeilingsAndEveryParticleIsInItsTetrahed
 TEST(BodyTexture, ThreadCountDoesNotChangeTheParticles) {
   const Params p = test_params();
   TextureFrame a = initialize_texture(ellipsoid(), {}, p, 1), b = initialize_texture(ellipsoid(), {}, p, 2);
-  EXPECT_EQ(a.body.tet, b.body.tet);
-  EXPECT_EQ(a.body.barycentric, b.body.barycentric);
+  EXPECT_TRUE(std::ranges::equal(a.body.tet, b.body.tet));
+  EXPECT_TRUE(std::ranges::equal(a.body.barycentric, b.body.barycentric));
   EXPECT_EQ(a.phantom, b.phantom);
   EXPECT_EQ(a.labels, b.labels);
   // And a later step.
@@ -192,9 +192,7 @@ TEST(Advection, AParticleOfAnInvertedTetrahedronKeepsItsBarycentricCoordinates) 
   TetMesh m;
   m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
   m.tets = {{0, 1, 2, 3}};
-  BodyParticles particles;
-  particles.tet = {0};
-  particles.barycentric = {0.1f, 0.2f, 0.3f, 0.4f};
+  const BodyParticles particles = BodyParticles::owning({0}, {0.1f, 0.2f, 0.3f, 0.4f});
   ASSERT_NO_THROW(check_body_particles(particles, m, "test"));
   TetMesh inverted = m;
   inverted.vertices[3] = {0.1, 0.1, -1.0};  // vertex 3 pushed through the opposite face
@@ -216,9 +214,7 @@ TEST(Advection, AParticleOfAnInvertedTetrahedronKeepsItsBarycentricCoordinates) 
 
 TEST(Advection, ParticlesOutsideEveryTetrahedronOrOffItAreClearErrors) {
   const TetMesh& m = ellipsoid();
-  BodyParticles bad;
-  bad.tet = {static_cast<std::int32_t>(m.tets.size())};
-  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.25f};
+  BodyParticles bad = BodyParticles::owning({static_cast<std::int32_t>(m.tets.size())}, {0.25f, 0.25f, 0.25f, 0.25f});
   try {
     check_body_particles(bad, m, "--texture t.h5");
     FAIL();
@@ -226,15 +222,14 @@ TEST(Advection, ParticlesOutsideEveryTetrahedronOrOffItAreClearErrors) {
     EXPECT_CONTAINS(e.what(), "--texture t.h5: /particles/body/tetrahedron[0]");
     EXPECT_CONTAINS(e.what(), "outside every tetrahedron");
   }
-  bad.tet = {0};
-  bad.barycentric = {1.5f, -0.5f, 0.0f, 0.0f};
+  bad = BodyParticles::owning({0}, {1.5f, -0.5f, 0.0f, 0.0f});
   try {
     check_body_particles(bad, m, "t");
     FAIL();
   } catch (const InputError& e) {
     EXPECT_CONTAINS(e.what(), "/particles/body/barycentric[0][0] = 1.5");
   }
-  bad.barycentric = {0.25f, 0.25f, 0.25f, 0.2f};
+  bad = BodyParticles::owning({0}, {0.25f, 0.25f, 0.25f, 0.2f});
   try {
     check_body_particles(bad, m, "t");
     FAIL();

@@ -1272,6 +1272,78 @@ TEST(H5Writer, LinkedCarriersAreReadThroughTheLinkAndAMissingTargetIsNamed) {
                   "(relative to this file's folder), which cannot be opened");
 }
 
+// Large uncompressed datasets are mapped from the file, not copied: a view of them has the values
+// read<T>() gives, through an external link too, outlives its Reader, and a bad value in them is
+// still found by validation. Small ones are read.
+TEST(H5Reader, ViewsOfLargeUncompressedDatasetsAreTheFilesValuesAndOutliveTheReader) {
+  TempDir dir;
+  fs::create_directories(dir.path() / "0000");
+  fs::create_directories(dir.path() / "0001");
+  constexpr std::size_t kParticles = 300000;  // barycentric 4.8 MB (mapped), tetrahedron 1.2 MB (read)
+  static_assert(16 * kParticles >= h5::detail::kMinMappedBytes && 4 * kParticles < h5::detail::kMinMappedBytes);
+  std::vector<std::int32_t> tet(kParticles);
+  std::vector<float> barycentric(4 * kParticles);
+  for (std::size_t i = 0; i < kParticles; ++i) {
+    tet[i] = static_cast<std::int32_t>(i % 7);
+    for (std::size_t k = 0; k < 4; ++k) barycentric[4 * i + k] = static_cast<float>((i + k) % 5) / 10.0f;
+  }
+  auto write = [&](const fs::path& file, const std::optional<fs::path>& carriers_in) {
+    h5::Writer w(file, FileKind::texture, test_provenance());
+    for (const char* path : {"/phantom", "/labels"}) {
+      if (std::string(path) == "/phantom") w.write(path, std::vector<std::uint32_t>(8, 1), {2, 2, 2});
+      else w.write(path, std::vector<std::uint16_t>(8, 50), {2, 2, 2});
+      w.write_attribute(path, "voxel_size_um", {0.1, 0.1, 0.1});
+      w.write_attribute(path, "origin_um", {0.0, 0.0, 0.0});
+    }
+    w.write_attribute("/phantom", "quantization", {64.0});
+    if (carriers_in) {
+      w.link("/particles/body/tetrahedron", *carriers_in);
+      w.link("/particles/body/barycentric", *carriers_in);
+    } else {
+      w.write("/particles/body/tetrahedron", tet, {kParticles});
+      w.write("/particles/body/barycentric", barycentric, {kParticles, 4});
+    }
+    w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
+    w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
+    w.commit();
+  };
+  write(dir.path() / "0000" / "texture.h5", std::nullopt);
+  write(dir.path() / "0001" / "texture.h5", fs::path("../0000/texture.h5"));
+  const std::vector<std::string> carriers = {"/particles/body/tetrahedron", "/particles/body/barycentric"};
+  for (const char* step : {"0000", "0001"}) {
+    std::optional<h5::View<float>> b;
+    std::optional<h5::View<std::int32_t>> t;
+    {
+      const h5::Reader r(dir.path() / step / "texture.h5", FileKind::texture, carriers);
+      b = r.view<float>("/particles/body/barycentric");
+      t = r.view<std::int32_t>("/particles/body/tetrahedron");
+      EXPECT_EQ(r.read<float>("/particles/body/barycentric").data, barycentric);  // read again from the file
+    }
+    EXPECT_EQ(b->shape, (std::vector<std::size_t>{kParticles, 4}));
+    EXPECT_TRUE(std::ranges::equal(b->values, barycentric)) << step;
+    EXPECT_TRUE(std::ranges::equal(t->values, tet)) << step;
+    // Mapped: step 0's file is in this process's mappings while the view lives.
+    std::ifstream maps("/proc/self/maps");
+    const std::string all((std::istreambuf_iterator<char>(maps)), std::istreambuf_iterator<char>());
+    EXPECT_NE(all.find("0000/texture.h5"), std::string::npos) << step;
+  }
+  // A NaN written into the mapped dataset's bytes is found, as when it was read.
+  {
+    const hid_t file = H5Fopen((dir.path() / "0000" / "texture.h5").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    const hid_t ds = H5Dopen2(file, "/particles/body/barycentric", H5P_DEFAULT);
+    barycentric[12345] = std::numeric_limits<float>::quiet_NaN();
+    H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, barycentric.data());
+    H5Dclose(ds);
+    H5Fclose(file);
+  }
+  try {
+    const h5::Reader r(dir.path() / "0001" / "texture.h5", FileKind::texture, carriers);  // maps them
+    FAIL() << "a NaN carrier was accepted";
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "dataset /particles/body/barycentric holds NaN or infinite values");
+  }
+}
+
 namespace {
 /// A 3-D uint16 dataset "/d" of `shape` in a new file, chunked `chunk`, written by HDF5's own
 /// filter pipeline (`shuffle` then deflate level 4) with H5Dwrite; `fill` a user fill value.
