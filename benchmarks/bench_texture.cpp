@@ -224,19 +224,24 @@ int main(int argc, char** argv) {
         bench::module_wall_s(Module::texture, run,
                              {"--params", params_file.string(), "--step", "0", "--init", "--deformation", d(0), "--out",
                               t(0), "--log-level", "error"});
-    std::vector<double> module_steps;
+    std::vector<double> module_steps, module_parse;
     for (int s = 1; s <= steps; ++s) {
       write_deformation(d(s), s, sha, make_scene(p, preset.phospho, 0.1 * s, Vec3{0.2 * s, 0.05 * s, 0.0}, 0.01 * s));
+      double parse_s = 0.0;
       module_steps.push_back(bench::module_wall_s(
           Module::texture, run,
           {"--params", params_file.string(), "--step", std::to_string(s), "--prev-deformation", d(s - 1),
-           "--deformation", d(s), "--texture", t(s - 1), "--out", t(s), "--log-level", "error"}));
+           "--deformation", d(s), "--texture", t(s - 1), "--out", t(s), "--log-level", "error"},
+          &parse_s));
+      module_parse.push_back(parse_s);
       std::filesystem::remove(d(s - 1));
       if (s > 1) std::filesystem::remove(t(s - 1));  // step 0's holds the carriers the later ones link to
     }
     fmt::print("  module (parse + validate inputs + run + write, in process): step 0 {:.3f} s; later steps median {:.3f} s "
-               "= {:.0f}× faster than Table II's {} s\n",
-               module_init, median(module_steps), preset.paper_s / median(module_steps), preset.paper_s);
+               "= {:.0f}× faster than Table II's {} s (parsing the parameters and validating the inputs, carriers "
+               "mapped: median {:.3f} s)\n",
+               module_init, median(module_steps), preset.paper_s / median(module_steps), preset.paper_s,
+               median(module_parse));
   }
   std::filesystem::remove_all(tmp);
   return 0;

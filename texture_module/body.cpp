@@ -130,7 +130,11 @@ AdvectionStats advection_stats(const BodyParticles& particles, const TetMesh& ne
     // Counted in a local: neighbouring blocks' entries of in_inverted share a cache line.
     std::int64_t count = 0;
     for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i)
-      count += inverted[static_cast<std::size_t>(particles.tet[static_cast<std::size_t>(i)])];
+    {
+      // An index out of range (a bad carrier, reported by phantom_counts) counts as not inverted.
+      const auto t = static_cast<std::uint32_t>(particles.tet[static_cast<std::size_t>(i)]);
+      count += t < inverted.size() && inverted[t];
+    }
     in_inverted[static_cast<std::size_t>(b)] = count;
   });
   for (std::int64_t c : in_inverted) stats.particles_in_inverted += c;
@@ -146,49 +150,41 @@ double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next) 
 
 void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what) {
   const auto nt = static_cast<std::int32_t>(mesh.tets.size());
-  auto valid = [&](std::size_t i) {
-    const std::int32_t t = particles.tet[i];
-    if (t < 0 || t >= nt) return false;
-    double sum = 0.0;
-    for (std::size_t k = 0; k < 4; ++k) {
-      const double l = particles.barycentric[4 * i + k];
-      if (!(l >= -1e-4 && l <= 1.0 + 1e-4)) return false;
-      sum += l;
-    }
-    return std::abs(sum - 1.0) <= 1e-3;
-  };
   // Blocks on all threads (1.6 M particles per step); the message names the first bad particle.
   const auto n = static_cast<std::int64_t>(particles.size());
   constexpr std::int64_t kBlock = 1 << 16;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> first_bad(static_cast<std::size_t>(blocks), -1);
   parallel_for(blocks, default_threads(), [&](std::int64_t b) {
+    double sum = 0.0;
     for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i)
-      if (!valid(static_cast<std::size_t>(i))) {
+      if (!valid_carrier(particles, static_cast<std::size_t>(i), nt, sum)) {
         first_bad[static_cast<std::size_t>(b)] = i;
         return;
       }
   });
-  for (const std::int64_t bad : first_bad) {
-    if (bad < 0) continue;
-    const auto i = static_cast<std::size_t>(bad);
-    const std::int32_t t = particles.tet[i];
-    if (t < 0 || t >= nt)
-      throw InputError(fmt::format("{}: /particles/body/tetrahedron[{}] = {} is not a tetrahedron of the body mesh "
-                                   "(allowed 0 ≤ t < {}); the particle lies outside every tetrahedron",
-                                   what, i, t, nt));
-    double sum = 0.0;
-    for (std::size_t k = 0; k < 4; ++k) {
-      const double l = particles.barycentric[4 * i + k];
-      if (!(l >= -1e-4 && l <= 1.0 + 1e-4))
-        throw InputError(fmt::format("{}: /particles/body/barycentric[{}][{}] = {} is outside [0, 1] (tolerance 1e-4): "
-                                     "the particle is outside its tetrahedron {}",
-                                     what, i, k, l, t));
-      sum += l;
-    }
-    throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what, i,
-                                 sum));
+  for (const std::int64_t bad : first_bad)
+    if (bad >= 0) throw_invalid_carrier(particles, static_cast<std::size_t>(bad), mesh, what);
+}
+
+void throw_invalid_carrier(const BodyParticles& particles, std::size_t i, const TetMesh& mesh, const std::string& what) {
+  const auto nt = static_cast<std::int32_t>(mesh.tets.size());
+  const std::int32_t t = particles.tet[i];
+  if (t < 0 || t >= nt)
+    throw InputError(fmt::format("{}: /particles/body/tetrahedron[{}] = {} is not a tetrahedron of the body mesh "
+                                 "(allowed 0 ≤ t < {}); the particle lies outside every tetrahedron",
+                                 what, i, t, nt));
+  double sum = 0.0;
+  for (std::size_t k = 0; k < 4; ++k) {
+    const double l = particles.barycentric[4 * i + k];
+    if (!(l >= -1e-4 && l <= 1.0 + 1e-4))
+      throw InputError(fmt::format("{}: /particles/body/barycentric[{}][{}] = {} is outside [0, 1] (tolerance 1e-4): "
+                                   "the particle is outside its tetrahedron {}",
+                                   what, i, k, l, t));
+    sum += l;
   }
+  throw InputError(fmt::format("{}: /particles/body/barycentric[{}] sums to {}, expected 1 (tolerance 1e-3)", what, i,
+                               sum));
 }
 
 }  // namespace filogen::texture

@@ -3,6 +3,7 @@
 // ⌈Ĩ(x)/Q⌉ particles per voxel, and their advection with the deformed body mesh.
 #pragma once
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -44,15 +45,36 @@ struct BodyParticles {
   }
 };
 
-/// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by its sum,
-/// by one reciprocal), rounded to float as the phantom bins it.
-inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
+/// Whether particle i's carrier is one of a mesh of `tetrahedra` tetrahedra: tetrahedron index in
+/// [0, tetrahedra), barycentric coordinates in [−1e-4, 1 + 1e-4] (NaN fails) summing to 1
+/// within 1e-3 (check_body_particles' rule). `sum` gets Σλ.
+inline bool valid_carrier(const BodyParticles& particles, std::size_t i, std::int32_t tetrahedra, double& sum) {
+  // Bitwise, not short-circuit, so that the test is one well-predicted branch per particle.
+  const float* b = particles.barycentric.data() + 4 * i;
+  const double l0 = b[0], l1 = b[1], l2 = b[2], l3 = b[3];
+  constexpr double lo = -1e-4, hi = 1.0 + 1e-4;
+  sum = l0 + l1 + l2 + l3;
+  return (static_cast<std::uint32_t>(particles.tet[i]) < static_cast<std::uint32_t>(tetrahedra)) &
+         (l0 >= lo) & (l0 <= hi) & (l1 >= lo) & (l1 <= hi) & (l2 >= lo) & (l2 <= hi) & (l3 >= lo) & (l3 <= hi) &
+         (std::abs(sum - 1.0) <= 1e-3);
+}
+
+/// Particle i's position in `mesh` [µm] given Σλ = `sum` of its carrier: Σ λ_k v_k of its
+/// tetrahedron (λ normalised by their sum, by one reciprocal), rounded to float as the phantom
+/// bins it.
+inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh,
+                                              double sum) {
   const float* b = particles.barycentric.data() + 4 * i;
   const auto& tet = mesh.tets[static_cast<std::size_t>(particles.tet[i])];
-  const double inverse_sum = 1.0 / (double{b[0]} + double{b[1]} + double{b[2]} + double{b[3]});
+  const double inverse_sum = 1.0 / sum;
   Vec3 p;
   for (std::size_t k = 0; k < 4; ++k) p = p + (double{b[k]} * inverse_sum) * mesh.vertices[static_cast<std::size_t>(tet[k])];
   return {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
+}
+/// The same, summing the carrier's λ itself.
+inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
+  const float* b = particles.barycentric.data() + 4 * i;
+  return particle_position(particles, i, mesh, double{b[0]} + double{b[1]} + double{b[2]} + double{b[3]});
 }
 /// Every particle's position in `mesh`, [n][3] µm (x, y, z) (for tests and inspection).
 std::vector<float> particle_positions(const BodyParticles& particles, const TetMesh& mesh, int threads);
@@ -108,5 +130,8 @@ double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next);
 /// within 1e-3. Throws InputError naming the dataset, the particle, the value and the allowed
 /// range.
 void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what);
+/// The InputError check_body_particles throws for particle i, whose carrier is not valid_carrier.
+[[noreturn]] void throw_invalid_carrier(const BodyParticles& particles, std::size_t i, const TetMesh& mesh,
+                                        const std::string& what);
 
 }  // namespace filogen::texture

@@ -136,14 +136,20 @@ PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
   const auto n = static_cast<std::int64_t>(body.size());
   constexpr std::int64_t kBlock = 1 << 16;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;
-  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), stray(static_cast<std::size_t>(blocks), 0);
+  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), invalid(static_cast<std::size_t>(blocks), -1);
+  const auto tetrahedra = static_cast<std::int32_t>(mesh.tets.size());
   std::atomic<bool> unstored{false};
   parallel_for(blocks, threads, [&](std::int64_t b) {
     // Counted in locals: neighbouring blocks' entries share a cache line.
-    std::int64_t block_clipped = 0, block_stray = 0;
+    std::int64_t block_clipped = 0, block_invalid = -1;
     for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      double sum = 0.0;
+      if (!valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum)) {
+        if (block_invalid < 0) block_invalid = i;
+        continue;
+      }
       std::array<std::int64_t, 3> v{};
-      if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh), v)) {
+      if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh, sum), v)) {
         ++block_clipped;
         continue;
       }
@@ -153,18 +159,33 @@ PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
         continue;
       }
       std::atomic_ref<std::uint32_t>(*c).fetch_add(1, std::memory_order_relaxed);
-      if (labels.value(v[0], v[1], v[2]) != kBodyLabel) ++block_stray;
     }
     clipped[static_cast<std::size_t>(b)] = block_clipped;
-    stray[static_cast<std::size_t>(b)] = block_stray;
+    invalid[static_cast<std::size_t>(b)] = block_invalid;
   });
-  for (std::size_t b = 0; b < clipped.size(); ++b) {
-    stats.clipped_particles += clipped[b];
-    stats.body_particles_outside_mask += stray[b];
-  }
+  for (std::size_t b = 0; b < clipped.size(); ++b) stats.clipped_particles += clipped[b];
+  stats.invalid_carrier = -1;
+  for (std::int64_t i : invalid)
+    if (i >= 0) {
+      stats.invalid_carrier = i;  // the first
+      break;
+    }
   if (unstored)
     throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "
                            "mesh it was moved with");
+  // The body particles in voxels outside M_b, from the counts (only body particles are binned
+  // yet) against the labels, chunk by chunk of the same layout: looking each particle's label up
+  // as it was binned cost a third of the binning (a second random access per particle).
+  std::vector<std::int64_t> stray(static_cast<std::size_t>(layout.chunk_count()), 0);
+  parallel_for(layout.chunk_count(), threads, [&](std::int64_t c) {
+    const std::uint32_t* n = counts.chunk(c);
+    if (!n) return;
+    const std::uint16_t* l = labels.chunk(c);
+    std::int64_t outside = 0;
+    for (std::int64_t i = 0; i < layout.chunk_elements(); ++i) outside += (l && l[i] == kBodyLabel) ? 0 : n[i];
+    stray[static_cast<std::size_t>(c)] = outside;
+  });
+  for (std::int64_t s : stray) stats.body_particles_outside_mask += s;
   // Filopodium particles (thousands): on this thread.
   for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
     std::array<std::int64_t, 3> v{};

@@ -41,6 +41,10 @@ struct FrameStats {
   std::int64_t overlap_voxels = 0;        ///< branch voxels already claimed (overlap rule)
   std::int64_t clipped_particles = 0;     ///< particles outside the grid (not in the phantom)
   std::int64_t body_particles_outside_mask = 0;  ///< body particles in a voxel not in M_b
+  /// The first body particle whose carrier is not valid for the mesh (valid_carrier; it is not
+  /// binned), −1 when all are: carriers read from a file are checked as they are binned, in the
+  /// pass that reads them anyway (check_body_particles, a pass of its own, cost 6.6 ms a step).
+  std::int64_t invalid_carrier = -1;
 };
 
 /// The images of a step on the grid's voxels, [z][y][x] in the chunks texture.h5 stores them in
@@ -63,7 +67,7 @@ inline ChunkLayout image_layout(const Grid& grid) { return ChunkLayout({grid.n[2
 /// where they leave the body and outside on one where they enter. Where boundary tetrahedra are
 /// inverted the surface folds, and the folded part counts once (winding 2 is inside, a fold back
 /// through the body is not a hole). This costs O(rows + voxels), against O(Σ tetrahedron rows)
-/// for the tetrahedra (11 against 2 ms a step on the overexpressing preset). Chunks are stored
+/// for the tetrahedra (5 against 16 ms a step in filogen-bench-texture, overexpressing). Chunks are stored
 /// where the body's box (body_box) or a branch voxel is.
 LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
                        const std::vector<std::vector<std::int64_t>>& branch_voxels, const Grid& grid, FrameStats& stats);
@@ -72,9 +76,11 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
 /// result does not depend on `threads`); each body particle at its particle_position in `mesh`
 /// (computed here, never stored). Also counts particles outside the grid and body particles whose
-/// voxel is not in M_b (not labelled kBodyLabel). Chunks are stored where a tetrahedron of `mesh`
-/// (each body particle is a convex combination of its tetrahedron's vertices) or a filopodium
-/// particle reaches.
+/// voxel is not in M_b (not labelled kBodyLabel), and checks every body particle's carrier
+/// (valid_carrier): one that is not valid is not binned, and the first such is reported in
+/// stats.invalid_carrier for the caller to raise (throw_invalid_carrier, naming the file). Chunks
+/// are stored where a tetrahedron of `mesh` (each body particle is a convex combination of its
+/// tetrahedron's vertices) or a filopodium particle reaches.
 PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
                             const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
                             FrameStats& stats, int threads);

@@ -243,14 +243,16 @@ void run(const ModuleInvocation& inv) {
       throw InputError(fmt::format("{}: /phantom voxel_size_um = {} differs from [texture] voxel_size_um = {}: the "
                                    "voxel size is fixed for a run",
                                    tex_what, previous.grid.voxel_um, p.texture.voxel_size_um));
-    previous.body = read_body_particles(tex);
-    check_body_particles(previous.body, prev, tex_what + " against " + prev_what);
+    previous.body = read_body_particles(tex);  // checked as the phantom bins them (FrameStats::invalid_carrier)
     const std::filesystem::path carriers = carrier_file(tex);
     if (std::filesystem::weakly_canonical(carriers) == std::filesystem::weakly_canonical(inv.out))
       throw UsageError(fmt::format("--out {} is the file that holds the body particle carriers this step links to: "
                                    "write the step to its own file",
                                    inv.out.string()));
     TextureFrame f = advance_texture(std::move(previous), mesh, branches, p, threads);
+    if (f.stats.invalid_carrier >= 0)
+      throw_invalid_carrier(f.body, static_cast<std::size_t>(f.stats.invalid_carrier), prev,
+                            tex_what + " against " + prev_what);
     SolverSummary s;
     s.name = "advection";
     s.iterations = static_cast<std::int64_t>(f.body.size());
