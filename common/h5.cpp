@@ -332,11 +332,10 @@ libdeflate_compressor* thread_compressor() {
   return compressor.get();
 }
 
-/// Whether more than 1/64 of the `n` bytes at `q` differ from the byte before: 8 positions per
-/// step (a word against the word one byte earlier), stopping as soon as the answer is known.
-/// (Byte by byte, the test was most of the run-length coding's time on a label image.)
-bool has_content(const Bytef* q, std::size_t n) {
-  const std::size_t limit = n / 64;
+/// How many of the `n` bytes at `q` differ from the byte before, counted until more than
+/// `enough` are found: 8 positions per step (a word against the word one byte earlier). (Byte by
+/// byte, the test was most of the run-length coding's time on a label image.)
+std::size_t changes_above(const Bytef* q, std::size_t n, std::size_t enough) {
   std::size_t changes = 0, i = 1;
   for (; i + 8 <= n; i += 8) {
     std::uint64_t here, before;
@@ -348,11 +347,14 @@ bool has_content(const Bytef* q, std::size_t n) {
     d |= d >> 2;
     d |= d >> 1;
     changes += static_cast<std::size_t>(std::popcount(d & 0x0101010101010101ull));
-    if (changes > limit) return true;
+    if (changes > enough) return changes;
   }
   for (; i < n; ++i) changes += q[i] != q[i - 1];
-  return changes > limit;
+  return changes;
 }
+
+/// Whether more than 1/64 of the `n` bytes at `q` differ from the byte before.
+bool has_content(const Bytef* q, std::size_t n) { return changes_above(q, n, n / 64) > n / 64; }
 
 // (h5_detail.h) The coder is chosen by the content of the chunk's byte planes (shuffled: plane b
 // holds byte b of every value); a plane "has content" when more than 1/64 of its bytes differ
@@ -369,9 +371,13 @@ bool has_content(const Bytef* q, std::size_t n) {
 //   codes the rest: 14 ms for a frame's phantom against 28-35 ms for zlib on whole chunks and
 //   49 ms for libdeflate, at 0.41 against 0.37 (zlib, run-length strategy), 0.53 (zlib,
 //   default) and 0.45 MB (libdeflate).
-// * Otherwise, when more than half the values are non-zero (the camera's image, noise on an
-//   offset): libdeflate's level 1, 12.3 against 16.3 ms for the split coding on the image's
-//   mostly non-zero chunks, at 0.55 against 0.52 MB; when not, the split coding.
+// * Otherwise, when more than half the values are non-zero and the low byte is noise (more than
+//   a quarter of its bytes differ from the one before: the camera's image, noise on an offset):
+//   libdeflate's level 1, 12.3 against 16.3 ms for the split coding on the image's mostly
+//   non-zero chunks, at 0.55 against 0.52 MB; when not, the split coding (a label chunk inside
+//   the body with a branch's labels: 0.7 against 2.6 ms for libdeflate over a frame's labels, at
+//   0.030 against 0.033 MB). (Z_HUFFMAN_ONLY instead of Z_RLE in the split coding: slower, and
+//   the phantom's file 40% larger.)
 bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
                    std::size_t non_zero, std::vector<unsigned char>& out) {
   // Coded into per-thread scratch of the coder's bound, then copied out at its real size (a few
@@ -391,7 +397,7 @@ bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t eleme
     finish(deflate_rle_fixed(shuffled.data(), shuffled.size(), at_least(deflate_rle_fixed_bound(shuffled.size()))));
     return true;
   }
-  if (2 * zlib_planes >= value_bytes && 2 * non_zero > elements) {
+  if (2 * zlib_planes >= value_bytes && 2 * non_zero > elements && changes_above(shuffled.data(), plane, plane / 4) > plane / 4) {
     libdeflate_compressor* compressor = thread_compressor();
     if (!compressor) return false;
     const std::size_t bound = libdeflate_zlib_compress_bound(compressor, shuffled.size());
@@ -507,10 +513,18 @@ template <class T>
 std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkedImage<T>& image, const ChunkGrid& grid) {
   return write_compressed_chunks<T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
     const T* values = image.chunk(c);
-    range = range_in_extent(grid, c, values);
-    // Beyond the extent an edge chunk holds zeros (never written): counted, not in the range.
-    if (values)
-      for (std::size_t i = 0; i < grid.elements(); ++i) non_zero += values[i] != T{};
+    if (!values) {
+      range = range_in_extent(grid, c, values);
+      return values;
+    }
+    // Range and non-zero count row by row, each row while it is in L1 (two passes over the
+    // chunk cost 2 ms a step on the phantom and labels). Beyond the extent an edge chunk holds
+    // zeros (never written): not in the range, nothing to count.
+    range = {};
+    grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
+      detail::merge(range, detail::value_range(values + from, width));
+      for (hsize_t x = 0; x < width; ++x) non_zero += values[from + x] != T{};
+    });
     return values;
   });
 }

@@ -5,6 +5,7 @@
 #include <sched.h>
 
 #include <cerrno>
+#include <condition_variable>
 #include <cstdlib>
 
 #include "common/error.h"
@@ -28,5 +29,82 @@ int default_threads() {
   }
   return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 }
+
+namespace detail {
+namespace {
+
+/// The process's worker threads. One loop runs at a time (`busy`); its helpers are the first
+/// `wanted` workers to wake for its generation, each taking one slot.
+class Pool {
+ public:
+  void run(int helpers, void (*body)(void*), void* context) {
+    if (helpers <= 0 || inside_) return run_here(body, context);
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (busy_) {  // another thread's loop is running: this one runs on its own thread
+      lock.unlock();
+      return run_here(body, context);
+    }
+    busy_ = true;
+    while (static_cast<int>(workers_.size()) < helpers) workers_.emplace_back([this] { work(); });
+    body_ = body;
+    context_ = context;
+    wanted_ = helpers;
+    taken_ = finished_ = 0;
+    ++generation_;
+    lock.unlock();
+    wake_.notify_all();
+    run_here(body, context);
+    lock.lock();
+    wanted_ = 0;  // no helper joins once the caller has finished the items
+    done_.wait(lock, [this] { return finished_ == taken_; });
+    busy_ = false;
+  }
+
+ private:
+  static void run_here(void (*body)(void*), void* context) {
+    const bool outer = !inside_;
+    inside_ = true;
+    body(context);
+    if (outer) inside_ = false;
+  }
+
+  void work() {
+    std::uint64_t seen = 0;
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      wake_.wait(lock, [&] { return generation_ != seen && taken_ < wanted_; });
+      seen = generation_;
+      ++taken_;
+      void (*body)(void*) = body_;
+      void* context = context_;
+      lock.unlock();
+      run_here(body, context);
+      lock.lock();
+      if (++finished_ == taken_) done_.notify_all();
+    }
+  }
+
+  static thread_local bool inside_;  ///< this thread is running a loop's items
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  std::vector<std::thread> workers_;
+  bool busy_ = false;
+  std::uint64_t generation_ = 0;
+  void (*body_)(void*) = nullptr;
+  void* context_ = nullptr;
+  int wanted_ = 0, taken_ = 0, finished_ = 0;
+};
+thread_local bool Pool::inside_ = false;
+
+}  // namespace
+
+void run_on_pool(int helpers, void (*body)(void*), void* context) {
+  // Never destroyed: its threads wait until the process exits (joining them from a static
+  // destructor would race with other statics' destruction).
+  static Pool* const pool = new Pool;
+  pool->run(helpers, body, context);
+}
+
+}  // namespace detail
 
 }  // namespace filogen
