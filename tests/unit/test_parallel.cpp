@@ -5,6 +5,8 @@
 #include <sched.h>
 
 #include <atomic>
+#include <stdexcept>
+#include <thread>
 #include <cstdlib>
 #include <optional>
 #include <string>
@@ -70,4 +72,35 @@ TEST(ParallelFor, VisitsEveryIndexOnceForAnyThreadCount) {
     parallel_for(100, threads, [&](std::int64_t i) { ++hits[static_cast<std::size_t>(i)]; });
     for (const auto& h : hits) EXPECT_EQ(h.load(), 1) << threads << " threads";
   }
+}
+
+// The pool's threads persist between loops; a loop inside a work item, loops started from two
+// threads at once and an item that throws all still visit every index once and return.
+TEST(ParallelFor, NestedAndConcurrentLoopsAndExceptionsOnThePersistentPool) {
+  constexpr std::int64_t kOuter = 37, kInner = 101;
+  std::vector<std::atomic<int>> hits(static_cast<std::size_t>(kOuter * kInner));
+  parallel_for(kOuter, 4, [&](std::int64_t i) {
+    parallel_for(kInner, 4, [&](std::int64_t j) { ++hits[static_cast<std::size_t>(i * kInner + j)]; });
+  });
+  for (const auto& h : hits) ASSERT_EQ(h.load(), 1);
+
+  std::vector<std::atomic<int>> a(5000), b(5000);
+  std::thread other([&] {
+    for (int r = 0; r < 20; ++r) parallel_for(5000, 3, [&](std::int64_t i) { ++a[static_cast<std::size_t>(i)]; });
+  });
+  for (int r = 0; r < 20; ++r) parallel_for(5000, 3, [&](std::int64_t i) { ++b[static_cast<std::size_t>(i)]; });
+  other.join();
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].load(), 20);
+    ASSERT_EQ(b[i].load(), 20);
+  }
+
+  std::atomic<int> visited{0};
+  EXPECT_THROW(parallel_for(1000, 4,
+                            [&](std::int64_t i) {
+                              ++visited;
+                              if (i == 500) throw std::runtime_error("item 500");
+                            }),
+               std::runtime_error);
+  EXPECT_EQ(visited.load(), 1000);  // the other items still ran; the loop returned after all
 }
