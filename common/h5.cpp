@@ -1003,6 +1003,10 @@ struct Reader::Impl {
 Reader::Reader(const std::filesystem::path& file, FileKind kind) : Reader(file, kind, std::vector<std::string>{}) {}
 
 Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used)
+    : Reader(file, kind, used, {}) {}
+
+Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used,
+               const std::vector<std::string>& checked_by_caller)
     : impl_(std::make_unique<Impl>()) {
   detail::silence_library_errors();
   impl_->path = file;
@@ -1019,6 +1023,10 @@ Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vect
   detail::ValueSource values;
   values.retain = &impl_->retained;
   if (!used.empty()) values.values_of = &checked_now;
+  for (const std::string& path : checked_by_caller)
+    if (!impl_->used.count(path)) throw std::logic_error(fmt::format("{} is checked by the caller but not used", path));
+  const std::set<std::string> unscanned(checked_by_caller.begin(), checked_by_caller.end());
+  values.checked_by_caller = &unscanned;
   impl_->summary = detail::validate_file(file, kind, values);
   impl_->file = Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) throw InputError(fmt::format("{}: cannot open the HDF5 file", file.string()));

@@ -116,6 +116,13 @@ class Reader {
   /// messages), so an image is decoded once. read<T>() of a dataset not in `used` is a
   /// programming error (std::logic_error): its values were not checked. Throws InputError.
   Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used);
+  /// As above, but the datasets `checked_by_caller` (among `used`, uncompressed, not index
+  /// datasets) are kept without their values being scanned: the caller checks every value itself
+  /// as it reads them, with a stricter rule than the schema's finiteness (the texture module's
+  /// particle carriers against the mesh, texture_module/body.h valid_carrier), so a 26 MB scan is
+  /// not made twice.
+  Reader(const std::filesystem::path& file, FileKind kind, const std::vector<std::string>& used,
+         const std::vector<std::string>& checked_by_caller);
   ~Reader();
   Reader(Reader&&) noexcept;
 

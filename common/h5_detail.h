@@ -201,6 +201,10 @@ struct ValueSource {
   /// they are kept whole, compressed ones too (the caller reads them next); the others get every
   /// structural check (dtype, shape, dimensions, attributes) but their values are not read.
   const std::set<std::string>* values_of = nullptr;
+  /// With `retain`: datasets among those whose values are kept that the caller checks itself as it
+  /// reads them (a stricter check than the schema's, e.g. the texture module's particle carriers
+  /// against the mesh): kept without scanning them here. Index datasets are always scanned.
+  const std::set<std::string>* checked_by_caller = nullptr;
 };
 /// validate_file() with the values taken from `values` (same checks, same messages).
 FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind, const ValueSource& values);

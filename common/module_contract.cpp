@@ -58,7 +58,8 @@ const std::vector<InputSpec>& module_inputs(Module m, bool init) {
       {"prev-deformation", FileKind::deformation, -1, "previous step's deformation.h5"},
       {"deformation", FileKind::deformation, 0, "this step's deformation.h5"},
       {"texture", FileKind::texture, -1, "previous step's texture.h5 (particles to advect)",
-       {"/particles/body/tetrahedron", "/particles/body/barycentric"}}};
+       {"/particles/body/tetrahedron", "/particles/body/barycentric"},
+       {"/particles/body/tetrahedron", "/particles/body/barycentric"}}};  // checked as the phantom bins them
   static const std::vector<InputSpec> microscope_any = {
       {"texture", FileKind::texture, 0, "this step's texture.h5 (phantom to image)", {"/phantom"}}};
   switch (m) {
@@ -181,7 +182,7 @@ std::optional<ModuleInvocation> parse_module_command_line(Module m, const std::s
   for (const InputSpec& in : expected) {
     const std::string& value = given[in.flag];
     if (value.empty()) throw UsageError(fmt::format("--{} is required: {}", in.flag, in.meaning));
-    h5::Reader reader(value, in.kind, in.uses);  // validates the file against its schema
+    h5::Reader reader(value, in.kind, in.uses, in.checked_by_module);  // validates the file against its schema
     const FileSummary& s = reader.summary();
     const std::int64_t want_step = inv.step + in.step_offset;
     const auto file_step = std::stoll(s.attributes.at("step"));

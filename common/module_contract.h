@@ -53,6 +53,9 @@ struct InputSpec {
   /// The datasets the module reads from this input (their values are validated and kept); the
   /// others get the structural checks only. Empty: all of them.
   std::vector<std::string> uses = {};
+  /// Among `uses`, the datasets the module checks value by value itself as it reads them
+  /// (h5::Reader's checked_by_caller): validation keeps them without scanning them.
+  std::vector<std::string> checked_by_module = {};
 };
 /// The inputs of `m` when producing step 0 (`init`) or a later step.
 const std::vector<InputSpec>& module_inputs(Module m, bool init);

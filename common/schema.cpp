@@ -253,9 +253,12 @@ class Validator {
 
   void scan_values(hid_t ds, const DatasetSpec& spec, DatasetSummary& out) {
     h5::detail::ValueRange r;
+    const bool caller_checks = values_.retain && values_.checked_by_caller &&
+                               values_.checked_by_caller->count(spec.path) && spec.index_into.empty();
     if (const h5::detail::ValueRange* known = known_range(spec.path)) r = *known;
-    else if (!read_range(ds, spec, r))
+    else if (!read_range(ds, spec, r, !caller_checks))
       fail(fmt::format("dataset {} cannot be read: the file is truncated or corrupt", spec.path));
+    if (caller_checks) return;  // kept unscanned: no range to report or check
     if (!r.finite) fail(fmt::format("dataset {} holds NaN or infinite values", spec.path));
     out.min = r.min;
     out.max = r.max;
@@ -280,7 +283,7 @@ class Validator {
   /// Reads the values of `ds` in its native type and computes their range: whole (and kept in
   /// values_.retain) for an uncompressed dataset when the caller keeps them, else in slabs of
   /// about 4 MiB along the first dimension. False on a read error (a corrupt file).
-  bool read_range(hid_t ds, const DatasetSpec& spec, h5::detail::ValueRange& r) {
+  bool read_range(hid_t ds, const DatasetSpec& spec, h5::detail::ValueRange& r, bool scan = true) {
     return with_native_type(spec.dtype, [&](auto tag) {
       using T = decltype(tag);
       const hid_t mem = h5::detail::native_type(spec.dtype);
@@ -291,7 +294,7 @@ class Validator {
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
       if (keep && values_.retain) {
         if (std::optional<h5::detail::Mapped> mapped = h5::detail::map_values<T>(ds)) {
-          r = value_range_on_all_threads(static_cast<const T*>(mapped->data), mapped->count);
+          if (scan) r = value_range_on_all_threads(static_cast<const T*>(mapped->data), mapped->count);
           (*values_.retain)[spec.path] = std::move(*mapped);
           return true;
         }
@@ -302,7 +305,7 @@ class Validator {
         touch_pages_in_parallel(all.data(), count * sizeof(T));  // e.g. 32 MB of particle carriers
         all.resize(count);
         if (!h5::detail::read_all(ds, all.data())) return false;
-        r = value_range_on_all_threads(all.data(), all.size());
+        if (scan) r = value_range_on_all_threads(all.data(), all.size());
         if (values_.retain) (*values_.retain)[spec.path] = std::move(all);
         return true;
       }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "common/error.h"
 #include "tests/support/expect.h"
@@ -183,6 +184,30 @@ TEST(Advection, ParticlesMoveExactlyWithAnAffineMotionOfTheMesh) {
   EXPECT_LT(worst, kTolerance);
   EXPECT_EQ(g.advection.inverted_tetrahedra, 0);
   EXPECT_EQ(g.stats.clipped_particles, 0);  // the field of view followed the translation
+}
+
+// Carriers read from a file are checked as the phantom bins them: the first bad one (a NaN, an
+// index past the mesh) is reported, not binned, and named by throw_invalid_carrier.
+TEST(Advection, TheFirstInvalidCarrierIsReportedByThePhantomAndNotBinned) {
+  const Params p = test_params();
+  TextureFrame f = initialize_texture(ellipsoid(), {}, p, 2);
+  std::vector<std::int32_t> tet(f.body.tet.begin(), f.body.tet.end());
+  std::vector<float> barycentric(f.body.barycentric.begin(), f.body.barycentric.end());
+  const std::size_t nan_at = tet.size() / 3, past_at = 2 * tet.size() / 3;
+  barycentric[4 * nan_at + 2] = std::numeric_limits<float>::quiet_NaN();
+  tet[past_at] = static_cast<std::int32_t>(ellipsoid().tets.size());
+  f.body = BodyParticles::owning(tet, barycentric);
+  const TextureFrame g = advance_texture(std::move(f), ellipsoid(), {}, p, 2);
+  EXPECT_EQ(g.stats.invalid_carrier, static_cast<std::int64_t>(nan_at));
+  std::uint64_t binned = 0;
+  for (std::uint32_t c : g.phantom.to_dense()) binned += c;
+  EXPECT_EQ(binned, tet.size() - 2);
+  try {
+    throw_invalid_carrier(g.body, nan_at, ellipsoid(), "--texture t.h5");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_CONTAINS(e.what(), "--texture t.h5: /particles/body/barycentric[" + std::to_string(nan_at) + "][2] = nan");
+  }
 }
 
 // The documented rule: a particle keeps its tetrahedron and barycentric coordinates; when the
