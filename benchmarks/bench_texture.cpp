@@ -9,12 +9,12 @@
 // phospho-defective: 5 filopodia of r = 1.0 → 0.3 µm, 8 µm long, each with 2 side branches of
 // 3 µm), at the preset's phantom voxel (0.126 µm). It times step 0 (rasterization, EDT, Perlin,
 // seeding), then `--steps` steps, each with a new smooth deformation and a 0.2 µm translation of
-// the body and 0.1 µm of filopodium growth (the synthetic star body has slivers, smallest / mean
-// tetrahedron volume 4e-5, and the growing deformation inverts one of them, carrying no particle,
-// in the last steps: the count is printed), and prints per step the computation (advection,
+// the body and 0.1 µm of filopodium growth (inverted tetrahedra, if the deformation makes any, are
+// counted and printed), and prints per step the computation (advection,
 // rasterization of M_b and of every M_φ, filopodium particles, labels and phantom), the write
 // of texture.h5 (deflate-compressed images; the body particle carriers are links to step 0's
-// file) and the read of the carriers back, and the bytes per particle in memory and in the files.
+// file) and the read of the carriers back, the bytes per particle in memory and in the files, and
+// the module's own step as the supervisor runs it (in process), with its parsing and validation.
 // Usage: filogen-bench-texture [--threads T] [--steps S] [--preset overexpressing|phospho-defective]
 #include <fmt/format.h>
 
