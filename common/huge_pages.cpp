@@ -12,15 +12,21 @@
 namespace filogen {
 
 void enable_huge_pages(char** argv) {
-  constexpr const char* kTunable = "glibc.malloc.hugetlb=1";
   if (const char* opt = std::getenv("FILOGEN_HUGE_PAGES"); opt && std::strcmp(opt, "0") == 0) return;
   const char* tunables = std::getenv("GLIBC_TUNABLES");
-  if (tunables && std::strstr(tunables, "glibc.malloc.hugetlb")) return;  // set (by us or the user)
-  const std::string value = tunables && *tunables ? std::string(tunables) + ":" + kTunable : std::string(kTunable);
-  if (::setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
+  std::string value = tunables ? tunables : "";
+  bool added = false;
+  for (const char* tunable : kMallocTunables) {
+    const std::string name(tunable, std::strchr(tunable, '=') - tunable);
+    if (value.find(name) != std::string::npos) continue;  // set (by us or the user)
+    if (!value.empty()) value.push_back(':');
+    value.append(tunable);
+    added = true;
+  }
+  if (!added || ::setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
   ::execv("/proc/self/exe", argv);
-  // Not re-executed (no /proc, say): carry on with normal pages; the variable stays set so a
-  // child process gets huge pages.
+  // Not re-executed (no /proc, say): carry on with glibc's defaults; the variable stays set so a
+  // child process gets the tunables.
 }
 
 void touch_pages_in_parallel(void* data, std::size_t bytes) {

@@ -9,14 +9,28 @@
 //
 // How: glibc (≥ 2.35) makes malloc ask the kernel for transparent huge pages (madvise) when the
 // tunable glibc.malloc.hugetlb=1 is set, and tunables are read only at program start. So
-// `enable_huge_pages` re-executes the program once with GLIBC_TUNABLES extended by
-// glibc.malloc.hugetlb=1, unless it is already there or FILOGEN_HUGE_PAGES=0 is set. Where the
-// kernel's THP mode is "never", or glibc is older, the tunable is ignored and nothing changes; if
-// the re-execution fails the program simply continues with normal pages.
+// `enable_huge_pages` re-executes the program once with GLIBC_TUNABLES extended by the
+// kMallocTunables that are not there yet, unless FILOGEN_HUGE_PAGES=0 is set. Where the kernel's
+// THP mode is "never", or glibc is older, a tunable is ignored and nothing changes; if the
+// re-execution fails the program simply continues with glibc's defaults.
+//
+// The same re-execution raises malloc's mmap and trim thresholds: by default a block above
+// 128 KiB (or the dynamic threshold glibc raises it to) is a fresh mapping, returned to the
+// kernel when freed, so a module that allocates and frees the same large temporaries every
+// internal step (the deformation module's Eigen vectors and matrices, the coders' buffers) takes
+// its page faults and the kernel's zeroing again each time. From the heap they are reused. Measured
+// on step 4 of an overexpressing run, alternating runs of the standalone executables:
+// filogen-deformation 0.13-0.20 → 0.09-0.16 s, filogen-texture 0.12-0.13 → 0.11 s. Peak memory is
+// unchanged; freed memory stays with the process until it exits (a module runs one step).
 #pragma once
 #include <cstddef>
 
 namespace filogen {
+
+/// The glibc tunables enable_huge_pages adds (each unless GLIBC_TUNABLES names it already).
+inline constexpr const char* kMallocTunables[] = {"glibc.malloc.hugetlb=1",
+                                                  "glibc.malloc.mmap_threshold=268435456",   // 256 MiB
+                                                  "glibc.malloc.trim_threshold=536870912"};  // 512 MiB
 
 /// Call first thing in main(); returns only in the process that should run (see above).
 void enable_huge_pages(char** argv);

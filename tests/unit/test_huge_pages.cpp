@@ -22,10 +22,14 @@ std::string run(const std::string& env) {
   return out;
 }
 
-TEST(HugePages, TheTunableIsAddedOnce) {
-  EXPECT_EQ(run(""), "glibc.malloc.hugetlb=1\n");
-  EXPECT_EQ(run("GLIBC_TUNABLES=glibc.malloc.check=0"), "glibc.malloc.check=0:glibc.malloc.hugetlb=1\n");
-  EXPECT_EQ(run("GLIBC_TUNABLES=glibc.malloc.hugetlb=0"), "glibc.malloc.hugetlb=0\n");  // the user's choice
+TEST(HugePages, TheTunablesAreAddedOnceAndTheUsersAreKept) {
+  const std::string ours = "glibc.malloc.hugetlb=1:glibc.malloc.mmap_threshold=268435456:glibc.malloc.trim_threshold=536870912";
+  EXPECT_EQ(run(""), ours + "\n");
+  EXPECT_EQ(run("GLIBC_TUNABLES=glibc.malloc.check=0"), "glibc.malloc.check=0:" + ours + "\n");
+  // The user's choices stay; only the missing ones are added.
+  EXPECT_EQ(run("GLIBC_TUNABLES=glibc.malloc.hugetlb=0"),
+            "glibc.malloc.hugetlb=0:glibc.malloc.mmap_threshold=268435456:glibc.malloc.trim_threshold=536870912\n");
+  EXPECT_EQ(run("GLIBC_TUNABLES=" + ours), ours + "\n");  // nothing to add: no re-execution
   EXPECT_EQ(run("FILOGEN_HUGE_PAGES=0"), "-\n");
 }
 
