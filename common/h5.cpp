@@ -855,6 +855,38 @@ void Writer::write(const std::string& path, const ChunkedImage<T>& image) {
   impl_->ranges[path] = *range;
 }
 
+template <class FileT, class T>
+void Writer::write_widened(const std::string& path, const ChunkedImage<T>& image) {
+  static_assert(std::is_unsigned_v<T> && std::is_unsigned_v<FileT> && sizeof(T) < sizeof(FileT));
+  const auto& n = image.shape();
+  const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
+                                          static_cast<std::size_t>(n[2])};
+  std::array<hsize_t, 3> chunk{};
+  Handle ds = impl_->create_dataset<FileT>(path, shape, chunk);
+  if (chunk[0] == 0) throw std::logic_error(path + ": write_widened is for the compressed images");
+  const ChunkGrid grid({hsize_t(n[0]), hsize_t(n[1]), hsize_t(n[2])}, chunk);
+  const auto range = write_compressed_chunks<FileT>(
+      ds.get(), grid, [&](std::int64_t c, detail::ValueRange& r, std::size_t& non_zero) -> const FileT* {
+        const T* values = image.chunk(c);
+        if (!values) {
+          r = range_in_extent<FileT>(grid, c, nullptr);
+          return nullptr;
+        }
+        thread_local std::vector<FileT> wide;  // per pool thread, made once
+        wide.resize(grid.elements());
+        for (std::size_t i = 0; i < grid.elements(); ++i) wide[i] = values[i];
+        r = {};
+        grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
+          detail::merge(r, detail::value_range(wide.data() + from, width));
+          for (hsize_t x = 0; x < width; ++x) non_zero += wide[from + x] != FileT{};
+        });
+        return wide.data();
+      });
+  if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+  impl_->ranges[path] = *range;
+}
+
+template void Writer::write_widened<std::uint32_t>(const std::string&, const ChunkedImage<std::uint16_t>&);
 template void Writer::write(const std::string&, const ChunkedImage<std::uint32_t>&);
 template void Writer::write(const std::string&, const ChunkedImage<std::uint16_t>&);
 template void Writer::write(const std::string&, const ChunkedImage<std::uint8_t>&);

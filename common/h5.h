@@ -77,6 +77,10 @@ class Writer {
   /// the one write(path, image.to_dense(), shape) would give. Same checks as above.
   template <class T>
   void write(const std::string& path, const ChunkedImage<T>& image);
+  /// The same for an image held in a narrower unsigned type than the dataset's `FileT` (e.g.
+  /// 16-bit counts written as the layout's uint32): each chunk is widened as it is compressed.
+  template <class FileT, class T>
+  void write_widened(const std::string& path, const ChunkedImage<T>& image);
   template <class T>
   void write(const std::string& path, const Array<T>& a) {
     write(path, a.data, a.shape);

@@ -7,6 +7,8 @@
 
 #include <atomic>
 #include <cmath>
+#include <limits>
+#include <optional>
 
 #include "common/error.h"
 #include "common/parallel.h"
@@ -87,6 +89,93 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
   return labels;
 }
 
+namespace {
+
+/// The particles binned into counts of type Count on the chunks `stored` (phantom_counts), or
+/// nullopt when a voxel's count would not fit in Count.
+template <class Count, class VoxelOf>
+std::optional<ChunkedImage<Count>> bin_particles(const BodyParticles& body, const TetMesh& mesh,
+                                                 const std::vector<float>& filopodium_positions,
+                                                 const ChunkLayout& layout, const std::vector<std::uint8_t>& stored,
+                                                 const VoxelOf& voxel_of, const LabelImage& labels, FrameStats& stats,
+                                                 int threads) {
+  ChunkedImage<Count> counts(layout.shape, stored);
+  stats.clipped_particles = stats.body_particles_outside_mask = 0;
+  std::atomic<bool> overflow{false};
+  // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
+  // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
+  // range of particles per chunk layer, was not measurably faster on the presets.)
+  const auto n = static_cast<std::int64_t>(body.size());
+  constexpr std::int64_t kBlock = 1 << 16;
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), invalid(static_cast<std::size_t>(blocks), -1);
+  const auto tetrahedra = static_cast<std::int32_t>(mesh.tets.size());
+  std::atomic<bool> unstored{false};
+  parallel_for(blocks, threads, [&](std::int64_t b) {
+    // Counted in locals: neighbouring blocks' entries share a cache line.
+    std::int64_t block_clipped = 0, block_invalid = -1;
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      double sum = 0.0;
+      if (!valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum)) {
+        if (block_invalid < 0) block_invalid = i;
+        continue;
+      }
+      std::array<std::int64_t, 3> v{};
+      if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh, sum), v)) {
+        ++block_clipped;
+        continue;
+      }
+      Count* c = counts.find(v[0], v[1], v[2]);
+      if (!c) {
+        unstored = true;
+        continue;
+      }
+      if (std::atomic_ref<Count>(*c).fetch_add(1, std::memory_order_relaxed) == std::numeric_limits<Count>::max())
+        overflow.store(true, std::memory_order_relaxed);
+    }
+    clipped[static_cast<std::size_t>(b)] = block_clipped;
+    invalid[static_cast<std::size_t>(b)] = block_invalid;
+  });
+  for (std::size_t b = 0; b < clipped.size(); ++b) stats.clipped_particles += clipped[b];
+  stats.invalid_carrier = -1;
+  for (std::int64_t i : invalid)
+    if (i >= 0) {
+      stats.invalid_carrier = i;  // the first
+      break;
+    }
+  if (overflow) return std::nullopt;
+  if (unstored)
+    throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "
+                           "mesh it was moved with");
+  // The body particles in voxels outside M_b, from the counts (only body particles are binned
+  // yet) against the labels, chunk by chunk of the same layout: looking each particle's label up
+  // as it was binned cost a third of the binning (a second random access per particle).
+  std::vector<std::int64_t> stray(static_cast<std::size_t>(layout.chunk_count()), 0);
+  parallel_for(layout.chunk_count(), threads, [&](std::int64_t c) {
+    const Count* n = counts.chunk(c);
+    if (!n) return;
+    const std::uint16_t* l = labels.chunk(c);
+    std::int64_t outside = 0;
+    for (std::int64_t i = 0; i < layout.chunk_elements(); ++i) outside += (l && l[i] == kBodyLabel) ? 0 : n[i];
+    stray[static_cast<std::size_t>(c)] = outside;
+  });
+  for (std::int64_t s : stray) stats.body_particles_outside_mask += s;
+  // Filopodium particles (thousands): on this thread.
+  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
+    std::array<std::int64_t, 3> v{};
+    if (!voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]}, v)) {
+      ++stats.clipped_particles;
+      continue;
+    }
+    Count& c = *counts.find(v[0], v[1], v[2]);  // its chunk was stored for it above
+    if (c == std::numeric_limits<Count>::max()) return std::nullopt;
+    ++c;
+  }
+  return counts;
+}
+
+}  // namespace
+
 PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
                             const std::vector<float>& filopodium_positions, const Grid& grid, const LabelImage& labels,
                             FrameStats& stats, int threads) {
@@ -128,74 +217,12 @@ PhantomImage phantom_counts(const BodyParticles& body, const TetMesh& mesh,
     if (voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]}, v))
       stored[static_cast<std::size_t>(layout.chunk_of(v[0], v[1], v[2]))] = 1;
   }
-  PhantomImage counts(layout.shape, stored);
-  stats.clipped_particles = stats.body_particles_outside_mask = 0;
-  // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
-  // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
-  // range of particles per chunk layer, was not measurably faster on the presets.)
-  const auto n = static_cast<std::int64_t>(body.size());
-  constexpr std::int64_t kBlock = 1 << 16;
-  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
-  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), invalid(static_cast<std::size_t>(blocks), -1);
-  const auto tetrahedra = static_cast<std::int32_t>(mesh.tets.size());
-  std::atomic<bool> unstored{false};
-  parallel_for(blocks, threads, [&](std::int64_t b) {
-    // Counted in locals: neighbouring blocks' entries share a cache line.
-    std::int64_t block_clipped = 0, block_invalid = -1;
-    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
-      double sum = 0.0;
-      if (!valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum)) {
-        if (block_invalid < 0) block_invalid = i;
-        continue;
-      }
-      std::array<std::int64_t, 3> v{};
-      if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh, sum), v)) {
-        ++block_clipped;
-        continue;
-      }
-      std::uint32_t* c = counts.find(v[0], v[1], v[2]);
-      if (!c) {
-        unstored = true;
-        continue;
-      }
-      std::atomic_ref<std::uint32_t>(*c).fetch_add(1, std::memory_order_relaxed);
-    }
-    clipped[static_cast<std::size_t>(b)] = block_clipped;
-    invalid[static_cast<std::size_t>(b)] = block_invalid;
-  });
-  for (std::size_t b = 0; b < clipped.size(); ++b) stats.clipped_particles += clipped[b];
-  stats.invalid_carrier = -1;
-  for (std::int64_t i : invalid)
-    if (i >= 0) {
-      stats.invalid_carrier = i;  // the first
-      break;
-    }
-  if (unstored)
-    throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "
-                           "mesh it was moved with");
-  // The body particles in voxels outside M_b, from the counts (only body particles are binned
-  // yet) against the labels, chunk by chunk of the same layout: looking each particle's label up
-  // as it was binned cost a third of the binning (a second random access per particle).
-  std::vector<std::int64_t> stray(static_cast<std::size_t>(layout.chunk_count()), 0);
-  parallel_for(layout.chunk_count(), threads, [&](std::int64_t c) {
-    const std::uint32_t* n = counts.chunk(c);
-    if (!n) return;
-    const std::uint16_t* l = labels.chunk(c);
-    std::int64_t outside = 0;
-    for (std::int64_t i = 0; i < layout.chunk_elements(); ++i) outside += (l && l[i] == kBodyLabel) ? 0 : n[i];
-    stray[static_cast<std::size_t>(c)] = outside;
-  });
-  for (std::int64_t s : stray) stats.body_particles_outside_mask += s;
-  // Filopodium particles (thousands): on this thread.
-  for (std::size_t i = 0; i + 2 < filopodium_positions.size(); i += 3) {
-    std::array<std::int64_t, 3> v{};
-    if (!voxel_of({filopodium_positions[i], filopodium_positions[i + 1], filopodium_positions[i + 2]}, v)) {
-      ++stats.clipped_particles;
-      continue;
-    }
-    ++*counts.find(v[0], v[1], v[2]);  // its chunk was stored for it above
-  }
-  return counts;
+  // 16-bit counts first; 32-bit only when a voxel overflows (then everything is binned again).
+  if (std::optional<ChunkedImage<std::uint16_t>> narrow =
+          bin_particles<std::uint16_t>(body, mesh, filopodium_positions, layout, stored, voxel_of, labels, stats, threads))
+    return PhantomImage(std::move(*narrow));
+  return PhantomImage(
+      *bin_particles<std::uint32_t>(body, mesh, filopodium_positions, layout, stored, voxel_of, labels, stats, threads));
 }
 
 }  // namespace filogen::texture

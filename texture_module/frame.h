@@ -15,6 +15,7 @@
 // and counted in the file's /solver/field_of_view summary and a warning.
 #pragma once
 #include <cstdint>
+#include <variant>
 #include <vector>
 
 #include "common/chunked_image.h"
@@ -50,7 +51,35 @@ struct FrameStats {
 /// The images of a step on the grid's voxels, [z][y][x] in the chunks texture.h5 stores them in
 /// (common/chunked_image.h): only chunks where the body or a filopodium can put a value exist.
 using LabelImage = ChunkedImage<std::uint16_t>;
-using PhantomImage = ChunkedImage<std::uint32_t>;
+/// The phantom's particle counts: 16-bit while no voxel holds 65 536 particles or more (every
+/// preset: a few per voxel), else 32-bit; texture.h5 stores them as uint32 either way
+/// (h5::Writer::write_widened). Half the memory of 32-bit counts: the 13–19 MB of phantom chunks
+/// are fresh memory in every module process, and fresh memory is slow on the VMs we run on.
+class PhantomImage {
+ public:
+  PhantomImage() = default;
+  explicit PhantomImage(ChunkedImage<std::uint16_t> counts) : counts_(std::move(counts)) {}
+  explicit PhantomImage(ChunkedImage<std::uint32_t> counts) : counts_(std::move(counts)) {}
+  /// The 16-bit counts, or nullptr when a voxel needed 32 bits.
+  const ChunkedImage<std::uint16_t>* narrow() const { return std::get_if<ChunkedImage<std::uint16_t>>(&counts_); }
+  const ChunkedImage<std::uint32_t>* wide() const { return std::get_if<ChunkedImage<std::uint32_t>>(&counts_); }
+  std::uint32_t value(std::int64_t z, std::int64_t y, std::int64_t x) const {
+    return std::visit([&](const auto& c) { return static_cast<std::uint32_t>(c.value(z, y, x)); }, counts_);
+  }
+  /// Dense [z][y][x] counts (tests, small images).
+  std::vector<std::uint32_t> to_dense() const {
+    return std::visit(
+        [](const auto& c) {
+          const auto d = c.to_dense();
+          return std::vector<std::uint32_t>(d.begin(), d.end());
+        },
+        counts_);
+  }
+  friend bool operator==(const PhantomImage& a, const PhantomImage& b) { return a.to_dense() == b.to_dense(); }
+
+ private:
+  std::variant<ChunkedImage<std::uint16_t>, ChunkedImage<std::uint32_t>> counts_;
+};
 /// The chunk layout of `grid`'s images (shape n_z × n_y × n_x).
 inline ChunkLayout image_layout(const Grid& grid) { return ChunkLayout({grid.n[2], grid.n[1], grid.n[0]}); }
 

@@ -155,7 +155,8 @@ void write_texture(const std::filesystem::path& out, const h5::Provenance& prove
   h5::Writer w(out, FileKind::texture, provenance);
   const std::vector<double> vs = {g.voxel_um, g.voxel_um, g.voxel_um};
   const std::vector<double> origin = {g.origin_um.z, g.origin_um.y, g.origin_um.x};
-  w.write("/phantom", f.phantom);
+  if (const auto* narrow = f.phantom.narrow()) w.write_widened<std::uint32_t>("/phantom", *narrow);
+  else w.write("/phantom", *f.phantom.wide());
   w.write_attribute("/phantom", "voxel_size_um", vs);
   w.write_attribute("/phantom", "origin_um", origin);
   w.write_attribute("/phantom", "quantization", {quantization});

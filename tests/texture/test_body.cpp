@@ -210,6 +210,32 @@ TEST(Advection, TheFirstInvalidCarrierIsReportedByThePhantomAndNotBinned) {
   }
 }
 
+// The phantom counts in 16 bits while they fit; a voxel of 65 536 particles or more makes the
+// counts 32-bit, with the same values (here 70 000 particles at one point of a tetrahedron).
+TEST(Phantom, CountsAre16BitUntilAVoxelOverflowsThen32Bit) {
+  TetMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  m.tets = {{0, 1, 2, 3}};
+  Grid g;
+  g.voxel_um = 0.5;
+  g.origin_um = {0.0, 0.0, 0.0};
+  g.n = {3, 3, 3};
+  const LabelImage labels(image_layout(g).shape, std::vector<std::uint8_t>(static_cast<std::size_t>(image_layout(g).chunk_count()), 1));
+  for (const std::size_t particles : {std::size_t{65535}, std::size_t{70000}}) {
+    const BodyParticles body = BodyParticles::owning(std::vector<std::int32_t>(particles, 0),
+                                                     [&] {
+                                                       std::vector<float> l;
+                                                       for (std::size_t i = 0; i < particles; ++i) l.insert(l.end(), {0.7f, 0.1f, 0.1f, 0.1f});
+                                                       return l;
+                                                     }());
+    FrameStats stats;
+    const PhantomImage phantom = phantom_counts(body, m, {}, g, labels, stats, 2);
+    EXPECT_EQ(phantom.narrow() != nullptr, particles < 65536) << particles;
+    EXPECT_EQ(phantom.value(0, 0, 0), particles);  // (0.1, 0.1, 0.1) µm is in voxel 0 (centre at the origin)
+    EXPECT_EQ(stats.body_particles_outside_mask, static_cast<std::int64_t>(particles));  // no voxel is labelled body
+  }
+}
+
 // The documented rule: a particle keeps its tetrahedron and barycentric coordinates; when the
 // tetrahedron inverts it follows the same convex combination of the inverted vertices, and it is
 // counted; when the mesh untangles it is back where it belongs.

@@ -860,6 +860,46 @@ TEST(Shuffle, MatchesHdf5sByteOrderForEveryValueSizeAndRoundTrips) {
   }
 }
 
+// 16-bit counts written as the layout's uint32 /phantom read back as the same values.
+TEST(H5Writer, WidenedChunkedImageReadsBackAsTheFileType) {
+  TempDir dir;
+  const std::array<std::int64_t, 3> shape = {9, 70, 130};
+  const ChunkLayout layout(shape);
+  std::vector<std::uint8_t> stored(static_cast<std::size_t>(layout.chunk_count()), 0);
+  stored[0] = stored[3] = 1;
+  ChunkedImage<std::uint16_t> narrow(shape, stored);
+  ChunkedImage<std::uint32_t> wide(shape, stored);
+  for (std::int64_t z = 0; z < 8; ++z)
+    for (std::int64_t y = 0; y < 64; ++y)
+      for (std::int64_t x = 0; x < 64; ++x) {
+        const auto v = static_cast<std::uint16_t>((x * 7 + y * 3 + z) % 9 == 0 ? 60000 + x : (x + y) % 5);
+        *narrow.find(z, y, x) = v;
+        *wide.find(z, y, x) = v;
+      }
+  for (const bool widened : {true, false}) {
+    const fs::path file = dir.path() / (widened ? "a.h5" : "b.h5");
+    h5::Writer w(file, FileKind::texture, test_provenance());
+    if (widened) w.write_widened<std::uint32_t>("/phantom", narrow);
+    else w.write("/phantom", wide);
+    w.write("/labels", narrow);
+    for (const char* path : {"/phantom", "/labels"}) {
+      w.write_attribute(path, "voxel_size_um", {0.1, 0.1, 0.1});
+      w.write_attribute(path, "origin_um", {0.0, 0.0, 0.0});
+    }
+    w.write_attribute("/phantom", "quantization", {64.0});
+    w.write("/particles/body/tetrahedron", std::vector<std::int32_t>{0}, {1});
+    w.write("/particles/body/barycentric", std::vector<float>(4, 0.25f), {1, 4});
+    w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
+    w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
+    w.commit();
+  }
+  const h5::Reader a(dir.path() / "a.h5", FileKind::texture), b(dir.path() / "b.h5", FileKind::texture);
+  const auto pa = a.read<std::uint32_t>("/phantom"), pb = b.read<std::uint32_t>("/phantom");
+  EXPECT_EQ(pa.data, pb.data);
+  EXPECT_EQ(pa.data, wide.to_dense());
+  EXPECT_EQ(sha256_file(dir.path() / "a.h5") == sha256_file(dir.path() / "b.h5"), true);  // the same file
+}
+
 TEST(H5Writer, ChunkedImageWritesTheFileOfItsDenseImageWithoutItsAbsentChunks) {
   // The image of ChunkedImage reads back (by our reader and by HDF5's own filters) as the dense
   // one; its absent chunks and its stored chunks of zeros are not allocated in the file.
