@@ -1238,7 +1238,9 @@ namespace {
 /// A texture.h5 with images of `shape` (a bright blob in one corner, zeros elsewhere) and, unless
 /// `carriers_in` is given, its own body particle carriers; with it, links to that file's.
 void write_texture_file(const fs::path& file, const std::array<std::size_t, 3>& shape,
-                        const std::optional<fs::path>& carriers_in = std::nullopt) {
+                        const std::optional<fs::path>& carriers_in = std::nullopt,
+                        const std::vector<std::int32_t>& tet = {0, 1, 2},
+                        const std::vector<float>& barycentric = std::vector<float>(12, 0.25f)) {
   h5::Writer w(file, FileKind::texture, test_provenance());
   const std::vector<std::size_t> dims(shape.begin(), shape.end());
   std::vector<std::uint32_t> phantom(shape[0] * shape[1] * shape[2], 0);
@@ -1257,8 +1259,8 @@ void write_texture_file(const fs::path& file, const std::array<std::size_t, 3>& 
     w.link("/particles/body/tetrahedron", *carriers_in);
     w.link("/particles/body/barycentric", *carriers_in);
   } else {
-    w.write("/particles/body/tetrahedron", std::vector<std::int32_t>{0, 1, 2}, {3});
-    w.write("/particles/body/barycentric", std::vector<float>(12, 0.25f), {3, 4});
+    w.write("/particles/body/tetrahedron", tet, {tet.size()});
+    w.write("/particles/body/barycentric", barycentric, {tet.size(), 4});
   }
   w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
   w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
@@ -1327,28 +1329,8 @@ TEST(H5Reader, ViewsOfLargeUncompressedDatasetsAreTheFilesValuesAndOutliveTheRea
     tet[i] = static_cast<std::int32_t>(i % 7);
     for (std::size_t k = 0; k < 4; ++k) barycentric[4 * i + k] = static_cast<float>((i + k) % 5) / 10.0f;
   }
-  auto write = [&](const fs::path& file, const std::optional<fs::path>& carriers_in) {
-    h5::Writer w(file, FileKind::texture, test_provenance());
-    for (const char* path : {"/phantom", "/labels"}) {
-      if (std::string(path) == "/phantom") w.write(path, std::vector<std::uint32_t>(8, 1), {2, 2, 2});
-      else w.write(path, std::vector<std::uint16_t>(8, 50), {2, 2, 2});
-      w.write_attribute(path, "voxel_size_um", {0.1, 0.1, 0.1});
-      w.write_attribute(path, "origin_um", {0.0, 0.0, 0.0});
-    }
-    w.write_attribute("/phantom", "quantization", {64.0});
-    if (carriers_in) {
-      w.link("/particles/body/tetrahedron", *carriers_in);
-      w.link("/particles/body/barycentric", *carriers_in);
-    } else {
-      w.write("/particles/body/tetrahedron", tet, {kParticles});
-      w.write("/particles/body/barycentric", barycentric, {kParticles, 4});
-    }
-    w.write("/particles/filopodia/position", std::vector<float>{}, {0, 3});
-    w.write("/particles/filopodia/label", std::vector<std::uint16_t>{}, {0});
-    w.commit();
-  };
-  write(dir.path() / "0000" / "texture.h5", std::nullopt);
-  write(dir.path() / "0001" / "texture.h5", fs::path("../0000/texture.h5"));
+  write_texture_file(dir.path() / "0000" / "texture.h5", {4, 6, 5}, std::nullopt, tet, barycentric);
+  write_texture_file(dir.path() / "0001" / "texture.h5", {4, 6, 5}, fs::path("../0000/texture.h5"));
   const std::vector<std::string> carriers = {"/particles/body/tetrahedron", "/particles/body/barycentric"};
   for (const char* step : {"0000", "0001"}) {
     std::optional<h5::View<float>> b;
