@@ -8,6 +8,8 @@
 #include <map>
 #include <sstream>
 
+#include "common/tet_boundary.h"
+
 #include "common/error.h"
 #include "common/rng.h"
 
@@ -28,33 +30,11 @@ Eigen::Vector3d volume_centroid(const TetBody& body, const Eigen::VectorXd& x) {
 }
 
 BodySurface body_surface(const TetBody& body) {
-  // A face is on the boundary when exactly one tetrahedron has it: the faces sorted by their
-  // vertex set, a boundary face is one whose set occurs once (a sorted vector, not a map: 4×
-  // faster on the presets' 23 K faces, and the faces come out in the same order).
-  struct Face {
-    std::array<std::int32_t, 3> key, oriented;
-  };
-  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // outward for positive tets
-  std::vector<Face> faces;
-  faces.reserve(4 * body.tetrahedra().size());
-  for (const auto& t : body.tetrahedra())
-    for (const auto& f : kFace) {
-      Face face{{t[f[0]], t[f[1]], t[f[2]]}, {t[f[0]], t[f[1]], t[f[2]]}};
-      std::sort(face.key.begin(), face.key.end());
-      faces.push_back(face);
-    }
-  std::sort(faces.begin(), faces.end(), [](const Face& a, const Face& b) { return a.key < b.key; });
   BodySurface s;
+  s.faces = boundary_faces(body.tetrahedra());
   std::vector<char> on(body.vertex_count(), 0);
-  for (std::size_t i = 0; i < faces.size();) {
-    std::size_t j = i + 1;
-    while (j < faces.size() && faces[j].key == faces[i].key) ++j;
-    if (j - i == 1) {
-      s.faces.push_back(faces[i].oriented);
-      for (auto v : faces[i].key) on[v] = 1;
-    }
-    i = j;
-  }
+  for (const auto& f : s.faces)
+    for (auto v : f) on[v] = 1;
   for (int i = 0; i < body.vertex_count(); ++i)
     if (on[i]) s.vertices.push_back(i);
   return s;

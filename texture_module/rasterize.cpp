@@ -7,9 +7,8 @@
 #include <limits>
 #include <stdexcept>
 
-#include <fmt/format.h>
-
 #include "common/parallel.h"
+#include "common/tet_boundary.h"
 
 namespace filogen::texture {
 namespace {
@@ -275,36 +274,7 @@ std::int64_t rasterize_surface(const Surface& s, const Grid& grid, ChunkedImage<
   return inside;
 }
 
-Surface boundary_surface(const TetMesh& mesh) {
-  Surface s;
-  s.vertices = mesh.vertices;
-  if (mesh.vertices.size() >= (std::size_t{1} << 21))
-    throw std::invalid_argument(fmt::format("boundary_surface: {} vertices, at most 2^21 are supported", mesh.vertices.size()));
-  // A face is on the boundary when exactly one tetrahedron has it: the faces' sorted vertex
-  // triples packed in 63 bits, sorted with their (tetrahedron, face) in the low bits of a second word.
-  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // outward for positive tets
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> faces;
-  faces.reserve(4 * mesh.tets.size());
-  for (std::size_t t = 0; t < mesh.tets.size(); ++t)
-    for (std::uint32_t f = 0; f < 4; ++f) {
-      std::array<std::uint64_t, 3> k;
-      for (int i = 0; i < 3; ++i) k[static_cast<std::size_t>(i)] = static_cast<std::uint64_t>(mesh.tets[t][static_cast<std::size_t>(kFace[f][i])]);
-      std::sort(k.begin(), k.end());
-      faces.emplace_back((k[0] << 42) | (k[1] << 21) | k[2], static_cast<std::uint32_t>(4 * t + f));
-    }
-  std::sort(faces.begin(), faces.end());
-  for (std::size_t i = 0; i < faces.size();) {
-    std::size_t j = i + 1;
-    while (j < faces.size() && faces[j].first == faces[i].first) ++j;
-    if (j - i == 1) {
-      const auto& q = mesh.tets[faces[i].second / 4];
-      const int* f = kFace[faces[i].second % 4];
-      s.triangles.push_back({q[static_cast<std::size_t>(f[0])], q[static_cast<std::size_t>(f[1])], q[static_cast<std::size_t>(f[2])]});
-    }
-    i = j;
-  }
-  return s;
-}
+Surface boundary_surface(const TetMesh& mesh) { return {mesh.vertices, boundary_faces(mesh.tets)}; }
 
 namespace {
 

@@ -73,11 +73,9 @@ std::vector<std::int64_t> rasterize_surface(const Surface& s, const Grid& grid);
 std::int64_t rasterize_surface(const Surface& s, const Grid& grid, ChunkedImage<std::uint16_t>& image,
                                std::uint16_t value);
 
-/// The boundary of a tetrahedral mesh: its faces that belong to one tetrahedron only, oriented
-/// outward for positively oriented tetrahedra (vertex order {1,2,3}, {0,3,2}, {0,1,3}, {0,2,1}),
-/// on the mesh's vertices. For a conforming mesh without inverted tetrahedra, the voxel centres
-/// inside it are those inside a tetrahedron, up to centres lying exactly on the boundary (see
-/// label_image). At most 2^21 vertices (std::invalid_argument otherwise). O(n log n).
+/// The boundary of a tetrahedral mesh (common/tet_boundary.h, boundary_faces) on the mesh's
+/// vertices. For a conforming mesh without inverted tetrahedra, the voxel centres inside it are
+/// those inside a tetrahedron, up to centres lying exactly on the boundary (see label_image).
 Surface boundary_surface(const TetMesh& mesh);
 
 /// Euclidean distance from each voxel centre of `mask` (non-zero) to the nearest voxel centre
