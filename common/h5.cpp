@@ -507,15 +507,25 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
   });
 }
 
-/// write_compressed_chunks of a ChunkedImage: its stored chunks are compressed in place, its
-/// absent ones are zeros.
-template <class T>
+/// write_compressed_chunks of a ChunkedImage of T into a dataset of FileT: T itself (the stored
+/// chunks are compressed in place) or a narrower unsigned type (each stored chunk widened into
+/// per-thread scratch first). Absent chunks are zeros.
+template <class FileT, class T>
 std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkedImage<T>& image, const ChunkGrid& grid) {
-  return write_compressed_chunks<T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
-    const T* values = image.chunk(c);
-    if (!values) {
-      range = range_in_extent(grid, c, values);
-      return values;
+  static_assert(std::is_same_v<FileT, T> || (std::is_unsigned_v<T> && std::is_unsigned_v<FileT> && sizeof(T) < sizeof(FileT)));
+  return write_compressed_chunks<FileT>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
+    const T* stored = image.chunk(c);
+    if (!stored) {
+      range = range_in_extent<FileT>(grid, c, nullptr);
+      return static_cast<const FileT*>(nullptr);
+    }
+    const FileT* values = nullptr;
+    if constexpr (std::is_same_v<FileT, T>) {
+      values = stored;
+    } else {
+      thread_local std::vector<FileT> wide;  // per pool thread, made once
+      wide.assign(stored, stored + grid.elements());
+      values = wide.data();
     }
     // Range and non-zero count row by row, each row while it is in L1 (two passes over the
     // chunk cost 2 ms a step on the phantom and labels). Beyond the extent an edge chunk holds
@@ -523,7 +533,7 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const Chunke
     range = {};
     grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
       detail::merge(range, detail::value_range(values + from, width));
-      for (hsize_t x = 0; x < width; ++x) non_zero += values[from + x] != T{};
+      for (hsize_t x = 0; x < width; ++x) non_zero += values[from + x] != FileT{};
     });
     return values;
   });
@@ -745,6 +755,28 @@ struct Writer::Impl {
     throw IoError(fmt::format("{}: {}", tmp_path.string(), what));
   }
 
+  /// Writes a 3-D image of T as dataset `path` of type FileT (T, or a wider unsigned type):
+  /// Writer::write(path, ChunkedImage) and write_widened.
+  template <class FileT, class T>
+  void write_image(const std::string& path, const ChunkedImage<T>& image) {
+    const auto& n = image.shape();
+    const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
+                                            static_cast<std::size_t>(n[2])};
+    std::array<hsize_t, 3> chunk{};
+    Handle ds = create_dataset<FileT>(path, shape, chunk);
+    if (chunk[0] == 0) {  // not a compressed image in the layout (or empty): written dense
+      const std::vector<T> narrow = image.to_dense();
+      const std::vector<FileT> dense(narrow.begin(), narrow.end());
+      if (!dense.empty() && H5Dwrite(ds.get(), detail::native_type(dtype_for<FileT>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, dense.data()) < 0)
+        io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+      ranges[path] = detail::value_range(dense.data(), dense.size());
+      return;
+    }
+    const auto range = write_compressed_chunks<FileT>(ds.get(), image, ChunkGrid({hsize_t(n[0]), hsize_t(n[1]), hsize_t(n[2])}, chunk));
+    if (!range) io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
+    ranges[path] = *range;
+  }
+
   /// Creates dataset `path` of the layout for values of T and `shape` (with its groups), chunked
   /// with shuffle + deflate when the layout compresses it (a non-empty 3-D image); `chunk`
   /// receives the chunk shape (zeros: not chunked). Throws std::logic_error for a path that is
@@ -838,52 +870,12 @@ void Writer::write(const std::string& path, std::span<const T> data, const std::
 
 template <class T>
 void Writer::write(const std::string& path, const ChunkedImage<T>& image) {
-  const auto& n = image.shape();
-  const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
-                                          static_cast<std::size_t>(n[2])};
-  std::array<hsize_t, 3> chunk{};
-  Handle ds = impl_->create_dataset<T>(path, shape, chunk);
-  if (chunk[0] == 0) {  // not a compressed image in the layout (or empty): written dense
-    const std::vector<T> dense = image.to_dense();
-    if (!dense.empty() && H5Dwrite(ds.get(), detail::native_type(dtype_for<T>()), H5S_ALL, H5S_ALL, H5P_DEFAULT, dense.data()) < 0)
-      impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
-    impl_->ranges[path] = detail::value_range(dense.data(), dense.size());
-    return;
-  }
-  const auto range = write_compressed_chunks(ds.get(), image, ChunkGrid({hsize_t(n[0]), hsize_t(n[1]), hsize_t(n[2])}, chunk));
-  if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
-  impl_->ranges[path] = *range;
+  impl_->write_image<T>(path, image);
 }
 
 template <class FileT, class T>
 void Writer::write_widened(const std::string& path, const ChunkedImage<T>& image) {
-  static_assert(std::is_unsigned_v<T> && std::is_unsigned_v<FileT> && sizeof(T) < sizeof(FileT));
-  const auto& n = image.shape();
-  const std::vector<std::size_t> shape = {static_cast<std::size_t>(n[0]), static_cast<std::size_t>(n[1]),
-                                          static_cast<std::size_t>(n[2])};
-  std::array<hsize_t, 3> chunk{};
-  Handle ds = impl_->create_dataset<FileT>(path, shape, chunk);
-  if (chunk[0] == 0) throw std::logic_error(path + ": write_widened is for the compressed images");
-  const ChunkGrid grid({hsize_t(n[0]), hsize_t(n[1]), hsize_t(n[2])}, chunk);
-  const auto range = write_compressed_chunks<FileT>(
-      ds.get(), grid, [&](std::int64_t c, detail::ValueRange& r, std::size_t& non_zero) -> const FileT* {
-        const T* values = image.chunk(c);
-        if (!values) {
-          r = range_in_extent<FileT>(grid, c, nullptr);
-          return nullptr;
-        }
-        thread_local std::vector<FileT> wide;  // per pool thread, made once
-        wide.resize(grid.elements());
-        for (std::size_t i = 0; i < grid.elements(); ++i) wide[i] = values[i];
-        r = {};
-        grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
-          detail::merge(r, detail::value_range(wide.data() + from, width));
-          for (hsize_t x = 0; x < width; ++x) non_zero += wide[from + x] != FileT{};
-        });
-        return wide.data();
-      });
-  if (!range) impl_->io_fail(fmt::format("cannot write dataset {} (disk full?)", path));
-  impl_->ranges[path] = *range;
+  impl_->write_image<FileT>(path, image);
 }
 
 template void Writer::write_widened<std::uint32_t>(const std::string&, const ChunkedImage<std::uint16_t>&);
@@ -995,6 +987,23 @@ struct Reader::Impl {
   /// once, straight into the type the caller wants.
   std::set<std::string> checked_on_read;
 
+  /// The layout's entry for `path`, which must be of type T (std::logic_error otherwise: a
+  /// programming error).
+  template <class T>
+  const DatasetSpec& typed_spec(const std::string& path) const {
+    const DatasetSpec* spec = schema(kind).find(path);
+    if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
+    if (spec->dtype != dtype_for<T>())
+      throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
+    return *spec;
+  }
+  /// The shape validation found for dataset `path`.
+  std::vector<std::size_t> validated_shape(const std::string& path) const {
+    for (const DatasetSummary& d : summary.datasets)
+      if (d.path == path) return {d.shape.begin(), d.shape.end()};
+    return {};
+  }
+
   /// read<T>() and read_as_float() after their type checks: the `used` check, then the copy
   /// validation kept (handed over by from_kept), else the dataset decoded by decode(ds, out) into
   /// a fresh array whose pages are first touched on all threads, and its values checked.
@@ -1008,8 +1017,7 @@ struct Reader::Impl {
     if (const auto kept = retained.find(dataset); kept != retained.end()) {
       out.data = from_kept(kept->second);
       retained.erase(kept);
-      for (const DatasetSummary& d : summary.datasets)
-        if (d.path == dataset) out.shape.assign(d.shape.begin(), d.shape.end());
+      out.shape = validated_shape(dataset);
       return out;
     }
     if (!detail::exists(file.get(), dataset))
@@ -1091,12 +1099,8 @@ std::optional<std::filesystem::path> Reader::link_target(const std::string& path
 
 template <class T>
 Array<T> Reader::read(const std::string& path) const {
-  const DatasetSpec* spec = schema(impl_->kind).find(path);
-  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
-  if (spec->dtype != dtype_for<T>())
-    throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
   return impl_->read_dataset<T>(
-      *spec,
+      impl_->typed_spec<T>(path),
       [](detail::Buffer& kept) {
         if (const auto* mapped = std::get_if<detail::Mapped>(&kept)) {
           const T* values = static_cast<const T*>(mapped->data);
@@ -1109,18 +1113,14 @@ Array<T> Reader::read(const std::string& path) const {
 
 template <class T>
 View<T> Reader::view(const std::string& path) const {
-  const DatasetSpec* spec = schema(impl_->kind).find(path);
-  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
-  if (spec->dtype != dtype_for<T>())
-    throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
+  impl_->typed_spec<T>(path);
   View<T> v;
   if (const auto kept = impl_->retained.find(path); kept != impl_->retained.end()) {
     if (auto* mapped = std::get_if<detail::Mapped>(&kept->second)) {
       v.values = std::span<const T>(static_cast<const T*>(mapped->data), mapped->count);
       v.storage = std::move(mapped->mapping);
       impl_->retained.erase(kept);
-      for (const DatasetSummary& d : impl_->summary.datasets)
-        if (d.path == path) v.shape.assign(d.shape.begin(), d.shape.end());
+      v.shape = impl_->validated_shape(path);
       return v;
     }
   }

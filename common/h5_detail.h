@@ -134,9 +134,10 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
 /// Deflates one shuffled chunk (`elements` values of `value_bytes` bytes, `non_zero` of them not
 /// zero) into `out` as one zlib stream, with the coder Writer picks for the content of its byte
 /// planes: deflate_rle_fixed when every plane is runs; zlib's run-length strategy for the planes
-/// up to the last with content and deflate_rle_fixed's final block for the trailing run-only ones
-/// when those are more than half the chunk, or when at most half the values are non-zero;
-/// libdeflate level 1 otherwise. False on failure. (Declared here for filogen-bench-images.)
+/// up to the last with content and deflate_rle_fixed's final block for the trailing run-only ones,
+/// unless more than half the values are non-zero, the planes with content are at least half of
+/// them and the low byte is noise: then libdeflate level 1 (h5.cpp has the rule's figures). False
+/// on failure. (Declared here for filogen-bench-images.)
 bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
                    std::size_t non_zero, std::vector<unsigned char>& out);
 

@@ -125,7 +125,6 @@ decltype(auto) with_native_type(Dtype d, F&& f) {
   throw std::logic_error("with_native_type(string)");
 }
 
-/// Validates everything about one file; `fail` prefixes messages with the file name.
 /// h5::detail::value_range of `n` values in blocks on default_threads() threads (a texture
 /// step's 25 MB of barycentric coordinates took ~5 ms on one).
 template <class T>
@@ -143,6 +142,7 @@ h5::detail::ValueRange value_range_on_all_threads(const T* v, std::size_t n) {
   return r;
 }
 
+/// Validates everything about one file; `fail` prefixes messages with the file name.
 class Validator {
  public:
   Validator(const std::filesystem::path& file, const h5::detail::ValueSource& values) : file_(file), values_(values) {}
@@ -292,7 +292,7 @@ class Validator {
       for (hsize_t d : dims) count *= d;
       if (count == 0) return true;
       const bool keep = values_.retain && (!spec.compress || values_.values_of);
-      if (keep && values_.retain) {
+      if (keep) {
         if (std::optional<h5::detail::Mapped> mapped = h5::detail::map_values<T>(ds)) {
           if (scan) r = value_range_on_all_threads(static_cast<const T*>(mapped->data), mapped->count);
           (*values_.retain)[spec.path] = std::move(*mapped);
