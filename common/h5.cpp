@@ -1151,20 +1151,17 @@ Array<float> Reader::read_as_float(const std::string& path) const {
       [dtype = spec->dtype](hid_t ds, float* out) { return detail::read_all_as_float(ds, dtype, out); });
 }
 
-template View<double> Reader::view(const std::string&) const;
-template View<float> Reader::view(const std::string&) const;
-template View<std::int64_t> Reader::view(const std::string&) const;
-template View<std::int32_t> Reader::view(const std::string&) const;
-template View<std::uint32_t> Reader::view(const std::string&) const;
-template View<std::uint16_t> Reader::view(const std::string&) const;
-template View<std::uint8_t> Reader::view(const std::string&) const;
-template Array<double> Reader::read(const std::string&) const;
-template Array<float> Reader::read(const std::string&) const;
-template Array<std::int64_t> Reader::read(const std::string&) const;
-template Array<std::int32_t> Reader::read(const std::string&) const;
-template Array<std::uint32_t> Reader::read(const std::string&) const;
-template Array<std::uint16_t> Reader::read(const std::string&) const;
-template Array<std::uint8_t> Reader::read(const std::string&) const;
+#define FILOGEN_READER_TYPE(T)                             \
+  template Array<T> Reader::read(const std::string&) const; \
+  template View<T> Reader::view(const std::string&) const;
+FILOGEN_READER_TYPE(double)
+FILOGEN_READER_TYPE(float)
+FILOGEN_READER_TYPE(std::int64_t)
+FILOGEN_READER_TYPE(std::int32_t)
+FILOGEN_READER_TYPE(std::uint32_t)
+FILOGEN_READER_TYPE(std::uint16_t)
+FILOGEN_READER_TYPE(std::uint8_t)
+#undef FILOGEN_READER_TYPE
 
 std::vector<double> Reader::attribute(const std::string& dataset, const std::string& name) const {
   Handle ds(H5Oopen(impl_->file.get(), dataset.c_str(), H5P_DEFAULT), H5Oclose);
