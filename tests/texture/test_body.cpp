@@ -236,6 +236,36 @@ TEST(Phantom, CountsAre16BitUntilAVoxelOverflowsThen32Bit) {
   }
 }
 
+// The phantom is counted without atomics, each thread in its own z-slab, the particles that
+// crossed into another slab deferred: the counts do not depend on the thread count or on the
+// particles' order (z-major as seeded, reversed, or interleaved so that nearly all are deferred).
+TEST(Phantom, CountsDoNotDependOnTheThreadCountOrTheParticleOrder) {
+  const Params p = test_params();
+  const TextureFrame f = initialize_texture(ellipsoid(), {}, p, 1);
+  const std::vector<std::uint32_t> expected = f.phantom.to_dense();
+  const std::size_t n = f.body.size();
+  auto reordered = [&](auto index_of) {
+    std::vector<std::int32_t> tet(n);
+    std::vector<float> barycentric(4 * n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t from = index_of(i);
+      tet[i] = f.body.tet[from];
+      for (std::size_t k = 0; k < 4; ++k) barycentric[4 * i + k] = f.body.barycentric[4 * from + k];
+    }
+    return BodyParticles::owning(tet, barycentric);
+  };
+  const std::vector<BodyParticles> orders = {
+      reordered([](std::size_t i) { return i; }), reordered([&](std::size_t i) { return n - 1 - i; }),
+      reordered([&](std::size_t i) { return i % 2 == 0 ? i / 2 : n - 1 - i / 2; })};
+  for (std::size_t o = 0; o < orders.size(); ++o)
+    for (const int threads : {1, 2, 3, 7}) {
+      FrameStats stats;
+      const PhantomImage phantom = phantom_counts(orders[o], ellipsoid(), {}, f.grid, f.labels, stats, threads);
+      EXPECT_TRUE(phantom.to_dense() == expected) << "order " << o << ", " << threads << " threads";
+      EXPECT_EQ(stats.body_particles_outside_mask, f.stats.body_particles_outside_mask);
+    }
+}
+
 // The documented rule: a particle keeps its tetrahedron and barycentric coordinates; when the
 // tetrahedron inverts it follows the same convex combination of the inverted vertices, and it is
 // counted; when the mesh untangles it is back where it belongs.
