@@ -7,12 +7,10 @@
 // or the one named by --dataset, it decodes the stored chunks and deflates each again, shuffled
 // as HDF5 stores them, with every coder we considered, on one thread: zlib level 1 with its
 // default strategy (HDF5's own deflate filter, as h5py writes), zlib level 1 with its run-length
-// strategy, libdeflate level 1, our fixed-Huffman run-length encoder (common/deflate_rle.h) alone,
-// the split coding (zlib's run-length strategy on the byte planes up to the last with content,
-// then deflate_rle_fixed's final block for the trailing run-only planes), and the writer's
-// choice among them (h5::detail::deflate_chunk). The zlib
-// coders here make a stream per chunk, as HDF5's filter does; the writer keeps one per thread. It prints per coder the time (best of --repeats) and the output
-// size, for the chunks that are mostly zeros and those that are mostly not, so the choice in
+// strategy, libdeflate level 1, and the writer's (h5::detail::deflate_chunk: deflate_rle_dynamic,
+// common/deflate_rle.h). The zlib coders here make a stream per chunk, as HDF5's filter does. It
+// prints per coder the time (best of --repeats) and the output size, for the chunks that are
+// mostly zeros and those that are mostly not, so the choice in
 // deflate_chunk can be checked on the user's own data. Get a file with, e.g.:
 //   build/bin/filogen run examples/overexpressing.toml -o /tmp/ox --frames 3
 //   build/bin/filogen-bench-images /tmp/ox/steps/0002/texture.h5
@@ -140,19 +138,9 @@ int main(int argc, char** argv) {
          out.resize(libdeflate_zlib_compress_bound(ld, c.shuffled.size()));
          return libdeflate_zlib_compress(ld, c.shuffled.data(), c.shuffled.size(), out.data(), out.size());
        }},
-      {"deflate_rle_fixed",
+      {"writer (deflate_rle_dynamic)",
        [](const Chunk& c, auto& out) {
-         out.resize(deflate_rle_fixed_bound(c.shuffled.size()));
-         return deflate_rle_fixed(c.shuffled.data(), c.shuffled.size(), out.data());
-       }},
-      {"split (Z_RLE + fixed RLE)",
-       [](const Chunk& c, auto& out) {  // deflate_chunk's choice for a chunk of few non-zero values
-         h5::detail::deflate_chunk(c.shuffled, c.elements, c.value_bytes, 0, out);
-         return out.size();
-       }},
-      {"writer's choice",
-       [](const Chunk& c, auto& out) {
-         h5::detail::deflate_chunk(c.shuffled, c.elements, c.value_bytes, c.non_zero, out);
+         h5::detail::deflate_chunk(c.shuffled, out);
          return out.size();
        }},
   };
@@ -168,7 +156,7 @@ int main(int argc, char** argv) {
     }
     fmt::print("{}: {} stored chunks of {} values ({} B each), {} mostly non-zero, {:.1f} MB raw\n", name, chunks.size(),
                chunks[0].elements, chunks[0].value_bytes, mostly_signal, raw / 1e6);
-    fmt::print("  {:<26} {:>22} {:>22} {:>18}\n", "coder", "mostly zero: ms / MB", "mostly non-zero: ms / MB",
+    fmt::print("  {:<29} {:>22} {:>22} {:>18}\n", "coder", "mostly zero: ms / MB", "mostly non-zero: ms / MB",
                "all: ms / MB");
     std::vector<unsigned char> out;
     for (const auto& [label, code] : coders) {
@@ -183,7 +171,7 @@ int main(int argc, char** argv) {
           best[klass] = std::min(best[klass], bench::now_s() - t0);
           size[klass] = total;
         }
-      fmt::print("  {:<26} {:>12.1f} / {:<7.3f} {:>14.1f} / {:<7.3f} {:>9.1f} / {:.3f}\n", label, 1e3 * best[0],
+      fmt::print("  {:<29} {:>12.1f} / {:<7.3f} {:>14.1f} / {:<7.3f} {:>9.1f} / {:.3f}\n", label, 1e3 * best[0],
                  size[0] / 1e6, 1e3 * best[1], size[1] / 1e6, 1e3 * (best[0] + best[1]), (size[0] + size[1]) / 1e6);
     }
   }

@@ -4,7 +4,6 @@
 #include <fmt/format.h>
 
 #include <libdeflate.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <array>
@@ -325,118 +324,25 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
     for (std::size_t i = 0; i < elements; ++i) out[i * size + b] = shuffled[b * elements + i];
 }
 
-/// A libdeflate compressor for this thread, made on its first chunk (not one per chunk).
-libdeflate_compressor* thread_compressor() {
-  thread_local const std::unique_ptr<libdeflate_compressor, void (*)(libdeflate_compressor*)> compressor(
-      libdeflate_alloc_compressor(kDeflateLevel), libdeflate_free_compressor);
-  return compressor.get();
-}
-
-/// How many of the `n` bytes at `q` differ from the byte before, counted until more than
-/// `enough` are found: 8 positions per step (a word against the word one byte earlier). (Byte by
-/// byte, the test was most of the run-length coding's time on a label image.)
-std::size_t changes_above(const Bytef* q, std::size_t n, std::size_t enough) {
-  std::size_t changes = 0, i = 1;
-  for (; i + 8 <= n; i += 8) {
-    std::uint64_t here, before;
-    std::memcpy(&here, q + i, 8);
-    std::memcpy(&before, q + i - 1, 8);
-    std::uint64_t d = here ^ before;  // a non-zero byte where the byte changed
-    if (!d) continue;
-    d |= d >> 4;
-    d |= d >> 2;
-    d |= d >> 1;
-    changes += static_cast<std::size_t>(std::popcount(d & 0x0101010101010101ull));
-    if (changes > enough) return changes;
-  }
-  for (; i < n; ++i) changes += q[i] != q[i - 1];
-  return changes;
-}
-
-/// Whether more than 1/64 of the `n` bytes at `q` differ from the byte before.
-bool has_content(const Bytef* q, std::size_t n) { return changes_above(q, n, n / 64) > n / 64; }
-
-// (h5_detail.h) The coder is chosen by the content of the chunk's byte planes (shuffled: plane b
-// holds byte b of every value); a plane "has content" when more than 1/64 of its bytes differ
-// from the one before, otherwise it is runs. Figures: filogen-bench-images (one thread) on frame
-// 20 of an overexpressing run, docs/benchmarks/images.txt.
-// * Every plane is runs (label images: one label along a row, zero high bytes): the fixed-Huffman
-//   run-length encoder deflate_rle_fixed (common/deflate_rle.h), 1.3 ms for a frame's labels
-//   against 9.4 ms for zlib (as HDF5's filter) and 21 ms for libdeflate, at 0.13 against
-//   0.05-0.09 MB.
-// * The trailing run-only planes are more than half the chunk (the phantom's counts: content
-//   in the low byte, zero high bytes even where the counts are not): the split coding. zlib's
-//   run-length strategy (matches at distance 1 only) codes the planes up to the last with
-//   content and is flushed to a byte boundary (Z_SYNC_FLUSH); deflate_rle_fixed_final_block
-//   codes the rest: 14 ms for a frame's phantom against 28-35 ms for zlib on whole chunks and
-//   49 ms for libdeflate, at 0.41 against 0.37 (zlib, run-length strategy), 0.53 (zlib,
-//   default) and 0.45 MB (libdeflate).
-// * Otherwise, when more than half the values are non-zero and the low byte is noise (more than
-//   a quarter of its bytes differ from the one before: the camera's image, noise on an offset):
-//   libdeflate's level 1, 12.3 against 16.3 ms for the split coding on the image's mostly
-//   non-zero chunks, at 0.55 against 0.52 MB; when not, the split coding (a label chunk inside
-//   the body with a branch's labels: 0.7 against 2.6 ms for libdeflate over a frame's labels, at
-//   0.030 against 0.033 MB). (Z_HUFFMAN_ONLY instead of Z_RLE in the split coding: slower, and
-//   the phantom's file 40% larger.)
-bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
-                   std::size_t non_zero, std::vector<unsigned char>& out) {
+// (h5_detail.h) Every chunk is coded by deflate_rle_dynamic (common/deflate_rle.h): literals
+// and runs of the previous byte under Huffman codes of the chunk's own symbol counts, one block.
+// The images are a few byte planes of long runs (background, zero high bytes, a label along a
+// row) and at most one of small noisy values (the phantom's counts, the camera's noise), which is
+// what it codes well; longer-distance matches would find next to nothing in them. Figures:
+// filogen-bench-images (one thread) on frame 4 of an overexpressing run, docs/benchmarks/images.txt:
+// a phantom in 5.6 ms and 0.36 MB, against 26 ms and 0.36 MB for zlib's run-length strategy, 27 ms
+// and 0.52 MB for zlib's default (HDF5's own filter), 41 ms and 0.44 MB for libdeflate level 1,
+// and 13 ms and 0.41 MB for the split coding we used before (zlib's run-length strategy on the
+// planes with content, fixed-Huffman runs for the rest); the labels in 1.5 ms and 0.048 MB
+// (split: 2.8 ms, 0.087 MB); the camera's image in 9 ms and 0.58 MB (libdeflate: 16 ms, 0.58 MB).
+bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out) {
   // Coded into per-thread scratch of the coder's bound, then copied out at its real size (a few
-  // KB): sizing `out` to the bound (~130 KB) zeroed that much per chunk, and its fresh pages
-  // each batch.
+  // KB): sizing `out` to the bound zeroed that much per chunk, and its fresh pages each batch.
   thread_local std::vector<unsigned char> scratch;
-  auto at_least = [](std::size_t bytes) -> unsigned char* {
-    if (scratch.size() < bytes) scratch.resize(bytes);
-    return scratch.data();
-  };
-  auto finish = [&](std::size_t size) { out.assign(scratch.data(), scratch.data() + size); };
-  const std::size_t plane = elements;
-  std::size_t zlib_planes = 0;  // planes [0, zlib_planes) by zlib in the split coding
-  for (std::size_t b = 0; b < value_bytes; ++b)
-    if (has_content(shuffled.data() + b * plane, plane)) zlib_planes = b + 1;
-  if (zlib_planes == 0) {
-    finish(deflate_rle_fixed(shuffled.data(), shuffled.size(), at_least(deflate_rle_fixed_bound(shuffled.size()))));
-    return true;
-  }
-  if (2 * zlib_planes >= value_bytes && 2 * non_zero > elements && changes_above(shuffled.data(), plane, plane / 4) > plane / 4) {
-    libdeflate_compressor* compressor = thread_compressor();
-    if (!compressor) return false;
-    const std::size_t bound = libdeflate_zlib_compress_bound(compressor, shuffled.size());
-    const std::size_t size = libdeflate_zlib_compress(compressor, shuffled.data(), shuffled.size(), at_least(bound), bound);
-    if (size == 0) return false;
-    finish(size);
-    return true;
-  }
-  const std::size_t zlib_bytes = zlib_planes * plane, rest = shuffled.size() - zlib_bytes;
-  // One zlib stream per thread, reset per chunk: made per chunk, its ~270 KB of state were
-  // allocated, zeroed and freed each time (and returned to the kernel by malloc's trim, then
-  // faulted in again), which made the split coding 3-5x slower (filogen-bench-images).
-  struct Stream {
-    z_stream z{};
-    bool ready = false;
-    Stream() { ready = deflateInit2(&z, kDeflateLevel, Z_DEFLATED, 15, 8, Z_RLE) == Z_OK; }
-    ~Stream() {
-      if (ready) deflateEnd(&z);
-    }
-  };
-  thread_local Stream per_thread;
-  if (!per_thread.ready || deflateReset(&per_thread.z) != Z_OK) return false;
-  z_stream& stream = per_thread.z;
-  const std::size_t bound = deflateBound(&stream, static_cast<uLong>(zlib_bytes)) + 16 + deflate_rle_fixed_bound(rest) + 4;
-  unsigned char* coded = at_least(bound);
-  stream.next_in = const_cast<Bytef*>(shuffled.data());  // zlib reads its input only
-  stream.avail_in = static_cast<uInt>(zlib_bytes);
-  stream.next_out = coded;
-  stream.avail_out = static_cast<uInt>(bound);
-  const int status = deflate(&stream, rest > 0 ? Z_SYNC_FLUSH : Z_FINISH);
-  const bool ok = rest > 0 ? status == Z_OK && stream.avail_in == 0 : status == Z_STREAM_END;
-  std::size_t size = stream.total_out;
-  if (rest > 0) {  // the final block, then the Adler-32 of the whole chunk
-    size += deflate_rle_fixed_final_block(shuffled.data() + zlib_bytes, rest, coded + size);
-    const std::uint32_t adler = libdeflate_adler32(1, shuffled.data(), shuffled.size());
-    for (int shift = 24; shift >= 0; shift -= 8) coded[size++] = static_cast<Bytef>(adler >> shift);
-  }
-  finish(size);
-  return ok;
+  const std::size_t bound = deflate_rle_dynamic_bound(shuffled.size());
+  if (scratch.size() < bound) scratch.resize(bound);
+  out.assign(scratch.data(), scratch.data() + deflate_rle_dynamic(shuffled.data(), shuffled.size(), scratch.data()));
+  return true;
 }
 
 }  // namespace detail
@@ -448,9 +354,9 @@ using detail::shuffle;
 using detail::unshuffle;
 
 /// Writes the chunks of a 3-D image into the chunked shuffle + deflate dataset `ds` of `grid`:
-/// the chunks are shuffled and deflated (zlib streams, by zlib or libdeflate, whichever is faster
-/// for the chunk's content) on default_threads() threads, exactly as HDF5's own filters would (so
-/// readers decode them with the standard pipeline), and chunks of zeros only are not written (HDF5
+/// the chunks are shuffled and deflated (zlib streams, detail::deflate_chunk) on
+/// default_threads() threads, as HDF5's own filters would (so readers decode them with the
+/// standard pipeline), and chunks of zeros only are not written (HDF5
 /// leaves them unallocated). `chunk_values(c, range, non_zero)` gives chunk c's values at full
 /// chunk size (zeros beyond the extent), or nullptr for a chunk of zeros, and sets the range of
 /// its values inside the extent and its count of non-zero values. The range of all the values
@@ -461,27 +367,27 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkG
   const std::size_t elements = grid.elements();
   // Compressed in batches so that memory stays bounded; written in chunk order (deterministic file).
   constexpr std::int64_t kBatch = 256;
-  std::vector<std::vector<Bytef>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
+  std::vector<std::vector<unsigned char>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
   std::vector<detail::ValueRange> ranges(compressed.size());
   detail::ValueRange range;
   std::atomic<bool> failed{false};
   for (std::int64_t first = 0; first < total; first += kBatch) {
     const std::int64_t count = std::min(kBatch, total - first);
     parallel_for(count, default_threads(), [&](std::int64_t k) {
-      std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
+      std::vector<unsigned char>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
       std::size_t non_zero = 0;
       const T* values = chunk_values(first + k, ranges[static_cast<std::size_t>(k)], non_zero);
       if (!values || non_zero == 0) return;  // left unallocated: read back as the fill value 0
-      thread_local std::vector<Bytef> shuffled;  // per thread, not per chunk
+      thread_local std::vector<unsigned char> shuffled;  // per thread, not per chunk
       shuffled.resize(elements * sizeof(T));
-      shuffle(reinterpret_cast<const Bytef*>(values), elements, sizeof(T), shuffled.data());
-      if (!deflate_chunk(shuffled, elements, sizeof(T), non_zero, out)) failed = true;
+      shuffle(reinterpret_cast<const unsigned char*>(values), elements, sizeof(T), shuffled.data());
+      if (!deflate_chunk(shuffled, out)) failed = true;
     });
     if (failed) return std::nullopt;
     for (std::int64_t k = 0; k < count; ++k) {
       detail::merge(range, ranges[static_cast<std::size_t>(k)]);
-      const std::vector<Bytef>& out = compressed[static_cast<std::size_t>(k)];
+      const std::vector<unsigned char>& out = compressed[static_cast<std::size_t>(k)];
       if (out.empty()) continue;
       const std::array<hsize_t, 3> offset = grid.origin(first + k);
       if (H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset.data(), out.size(), out.data()) < 0) return std::nullopt;

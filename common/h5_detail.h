@@ -131,15 +131,9 @@ constexpr std::array<hsize_t, 3> kImageChunk = {hsize_t(kImageChunkZyx[0]), hsiz
 /// b · elements + i; unshuffle() undoes it.
 void shuffle(const unsigned char* values, std::size_t elements, std::size_t size, unsigned char* out);
 void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t size, unsigned char* out);
-/// Deflates one shuffled chunk (`elements` values of `value_bytes` bytes, `non_zero` of them not
-/// zero) into `out` as one zlib stream, with the coder Writer picks for the content of its byte
-/// planes: deflate_rle_fixed when every plane is runs; zlib's run-length strategy for the planes
-/// up to the last with content and deflate_rle_fixed's final block for the trailing run-only ones,
-/// unless more than half the values are non-zero, the planes with content are at least half of
-/// them and the low byte is noise: then libdeflate level 1 (h5.cpp has the rule's figures). False
-/// on failure. (Declared here for filogen-bench-images.)
-bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::size_t elements, std::size_t value_bytes,
-                   std::size_t non_zero, std::vector<unsigned char>& out);
+/// Deflates one shuffled chunk into `out` as one zlib stream (deflate_rle_dynamic; h5.cpp has the
+/// figures of the choice). False on failure. (Declared here for filogen-bench-images.)
+bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out);
 
 /// Reads the whole of a chunked 3-D dataset whose filters are exactly shuffle then deflate (the
 /// images Writer writes, and the same pipeline written by HDF5's own filters, h5py or a user's

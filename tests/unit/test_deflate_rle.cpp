@@ -1,11 +1,14 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// deflate_rle_fixed (common/deflate_rle.h): its streams decode, with zlib and with libdeflate, to
-// exactly the input, for runs of every length around deflate's limits and for content without runs.
+// deflate_rle_dynamic (common/deflate_rle.h): its streams decode, with zlib and with libdeflate, to
+// exactly the input, for runs of every length around deflate's limits, for content without runs,
+// and for symbol counts that need length-limited codes; small counts cost their entropy.
 #include <gtest/gtest.h>
 #include <libdeflate.h>
 #include <zlib.h>
 
 #include <cstdint>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "common/deflate_rle.h"
@@ -15,8 +18,8 @@ namespace filogen {
 namespace {
 
 std::vector<std::uint8_t> encode(const std::vector<std::uint8_t>& in) {
-  std::vector<std::uint8_t> out(deflate_rle_fixed_bound(in.size()));
-  out.resize(deflate_rle_fixed(in.data(), in.size(), out.data()));
+  std::vector<std::uint8_t> out(deflate_rle_dynamic_bound(in.size()));
+  out.resize(deflate_rle_dynamic(in.data(), in.size(), out.data()));
   return out;
 }
 
@@ -37,7 +40,7 @@ void expect_round_trip(const std::vector<std::uint8_t>& in, const std::string& w
   libdeflate_free_decompressor(d);
   EXPECT_EQ(n, in.size()) << what;
   EXPECT_EQ(by_libdeflate, in) << what;
-  EXPECT_LE(z.size(), deflate_rle_fixed_bound(in.size())) << what;
+  EXPECT_LE(z.size(), deflate_rle_dynamic_bound(in.size())) << what;
 }
 
 TEST(DeflateRle, EmptyAndTinyInputs) {
@@ -73,37 +76,53 @@ TEST(DeflateRle, ContentWithoutRunsAndAShuffledImageChunk) {
   for (std::size_t i = 0; i < elements; ++i)
     if (rng.uniform() < 0.3) chunk[i] = static_cast<std::uint8_t>(1 + rng.below(30));
   expect_round_trip(chunk, "phantom chunk");
-  // The three zero planes (96 KiB) cost under 1 KiB; the counts' plane at most 9 bits a byte.
-  EXPECT_LT(encode(chunk).size(), elements * 9 / 8 + 1024);
+  // The three zero planes (96 KiB) cost under 1 KiB; the counts' plane (30 % of 1-30, entropy
+  // ~2.4 bits a byte) well under 4 bits a byte.
+  EXPECT_LT(encode(chunk).size(), elements * 4 / 8 + 1024);
 }
 
-TEST(DeflateRle, AFinalBlockAfterZlibsSyncFlushEndsAValidStream) {
-  // How common/h5.cpp codes a phantom chunk: its counts' byte plane by zlib, flushed to a byte
-  // boundary, then the zero planes as deflate_rle_fixed_final_block, then the Adler-32.
-  Rng rng(2, "test", 0, 0);
-  const std::size_t plane = 8 * 64 * 64;
-  std::vector<std::uint8_t> chunk(4 * plane, 0);
-  for (std::size_t i = 0; i < plane; ++i)
-    if (rng.uniform() < 0.3) chunk[i] = static_cast<std::uint8_t>(1 + rng.below(30));
-  std::vector<std::uint8_t> z(compressBound(static_cast<uLong>(chunk.size())) + deflate_rle_fixed_bound(3 * plane));
+// A plane of small counts (0-4 with probabilities 1, 3, 4, 3, 1 twelfths: entropy 2.13 bits, its
+// Huffman code 2.17 bits a byte) comes out as small as zlib's own run-length strategy makes it,
+// not at the 8-9 bits a byte of deflate's fixed codes.
+TEST(DeflateRle, DynamicCodesSpendTheEntropyOfSmallCounts) {
+  Rng rng(3, "test", 0, 0);
+  const std::size_t elements = 8 * 64 * 64;
+  std::vector<std::uint8_t> chunk(4 * elements, 0);
+  for (std::size_t i = 0; i < elements; ++i) chunk[i] = static_cast<std::uint8_t>(rng.below(2) + rng.below(2) + rng.below(3));
+  expect_round_trip(chunk, "counts 0-4");
+  std::vector<std::uint8_t> z(compressBound(static_cast<uLong>(chunk.size())));
   z_stream stream{};
   ASSERT_EQ(deflateInit2(&stream, 1, Z_DEFLATED, 15, 8, Z_RLE), Z_OK);
   stream.next_in = chunk.data();
-  stream.avail_in = static_cast<uInt>(plane);
+  stream.avail_in = static_cast<uInt>(chunk.size());
   stream.next_out = z.data();
   stream.avail_out = static_cast<uInt>(z.size());
-  ASSERT_EQ(deflate(&stream, Z_SYNC_FLUSH), Z_OK);
-  std::size_t size = stream.total_out;
+  ASSERT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
+  const std::size_t by_zlib = stream.total_out;
   deflateEnd(&stream);
-  size += deflate_rle_fixed_final_block(chunk.data() + plane, 3 * plane, z.data() + size);
-  const std::uint32_t adler = libdeflate_adler32(1, chunk.data(), chunk.size());
-  for (int shift = 24; shift >= 0; shift -= 8) z[size++] = static_cast<std::uint8_t>(adler >> shift);
-  z.resize(size);
-  std::vector<std::uint8_t> back(chunk.size() + 1);
-  uLongf got = static_cast<uLongf>(back.size());
-  ASSERT_EQ(uncompress(back.data(), &got, z.data(), static_cast<uLong>(z.size())), Z_OK);
-  back.resize(got);
-  EXPECT_EQ(back, chunk);
+  constexpr double kSizeTolerance = 1.05;  // zlib splits blocks and codes them apart; we code one
+  EXPECT_LT(static_cast<double>(encode(chunk).size()), kSizeTolerance * static_cast<double>(by_zlib));
+  EXPECT_LT(static_cast<double>(encode(chunk).size()), elements * 2.17 / 8 + 1024);  // + the zero planes, header
+}
+
+// Skewed symbol counts whose Huffman tree is deeper than deflate's 15 bits (Fibonacci counts of
+// 30 symbols) and the code-length code's 7, a flat distribution of all 256 bytes, and inputs with
+// a single symbol: the lengths are limited and the codes stay complete, as inflate requires.
+TEST(DeflateRle, DynamicCodesAreLengthLimitedAndComplete) {
+  std::vector<std::uint8_t> skewed;
+  std::uint64_t a = 1, b = 1;
+  for (std::uint8_t symbol = 0; symbol < 30; ++symbol) {
+    for (std::uint64_t k = 0; k < a; ++k) skewed.push_back(symbol % 2 == 0 ? symbol : static_cast<std::uint8_t>(200 + symbol));
+    std::tie(a, b) = std::pair{b, a + b};
+  }
+  Rng rng(4, "test", 0, 0);
+  for (std::size_t i = skewed.size(); i > 1; --i) std::swap(skewed[i - 1], skewed[rng.below(i)]);  // no runs
+  expect_round_trip(skewed, "Fibonacci counts");
+  std::vector<std::uint8_t> flat(256 * 64);
+  for (std::size_t i = 0; i < flat.size(); ++i) flat[i] = static_cast<std::uint8_t>((i * 97) % 256);
+  expect_round_trip(flat, "all 256 bytes alike");
+  expect_round_trip(std::vector<std::uint8_t>(131072, 0), "one long run");
+  expect_round_trip(std::vector<std::uint8_t>(2, 9), "one symbol, no match");
 }
 
 }  // namespace

@@ -816,14 +816,14 @@ TEST(H5Writer, ImageIsCompressedAndReadsBack) {
   ASSERT_EQ(r.summary().datasets.size(), 1u);
   EXPECT_EQ(*r.summary().datasets[0].min, 0.0);
   EXPECT_EQ(*r.summary().datasets[0].max, static_cast<double>(*std::max_element(image.begin(), image.end())));
-  // Its chunks are mostly non-zero, so libdeflate compressed them: HDF5's own filter pipeline
+  // Chunks of mostly non-zero, noisy values, coded by our encoder: HDF5's own filter pipeline
   // (zlib), as h5py and Fiji use it, reads the same values.
   EXPECT_EQ(image_read_by_hdf5(file), image);
 }
 
 TEST(H5Writer, SparseImagesWithNoisyLowBytesRoundTripThroughHdf5sOwnFilters) {
-  // A third of the voxels hold small counts: each chunk's low byte plane goes to zlib, its zero
-  // high byte plane to the run-length encoder after zlib's flush (one stream per chunk).
+  // A third of the voxels hold small counts: a noisy low byte plane and a zero high byte plane in
+  // each chunk's one stream.
   TempDir dir;
   const fs::path file = dir.path() / "image.h5";
   constexpr std::size_t nz = 9, ny = 70, nx = 66;
