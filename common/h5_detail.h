@@ -110,9 +110,12 @@ ValueRange value_range(const T* v, std::size_t n) {
     }
     r.finite = !bad;
   } else {
+    // Selects, not std::min / std::max: GCC sees the references those return as control flow and
+    // left this loop scalar (it was most of the label image's write).
     for (std::size_t i = 0; i < n; ++i) {
-      lo = std::min(lo, v[i]);
-      hi = std::max(hi, v[i]);
+      const T x = v[i];
+      lo = x < lo ? x : lo;
+      hi = x > hi ? x : hi;
     }
   }
   r.min = static_cast<double>(lo);

@@ -6,33 +6,59 @@
 namespace filogen {
 
 std::vector<std::array<std::int32_t, 3>> boundary_faces(const std::vector<std::array<std::int32_t, 4>>& tetrahedra) {
-  // A sorted vector of (vertex set, face), not a map: 4× faster on the presets' 66 K faces.
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // outward for positive tets
-  struct Face {
-    std::array<std::int32_t, 3> key;  ///< the vertices, ascending
-    std::uint32_t face;               ///< 4 · tetrahedron + local face
-    bool operator<(const Face& o) const { return key != o.key ? key < o.key : face < o.face; }
+  if (tetrahedra.empty()) return {};
+  // The faces bucketed by their smallest vertex (a counting sort), each bucket (a few dozen faces)
+  // then sorted by its other two vertices: the faces come out in ascending order of their vertex
+  // sets, and those that occur once are the boundary. (One sort of all 4n faces took 2-5 ms a
+  // step on the presets' 66 K faces; this takes a fraction of a millisecond.)
+  std::int32_t lowest = tetrahedra[0][0], highest = lowest;
+  for (const auto& t : tetrahedra)
+    for (const std::int32_t v : t) lowest = std::min(lowest, v), highest = std::max(highest, v);
+  auto key_of = [&](std::size_t t, int f) {
+    std::array<std::int32_t, 3> k = {tetrahedra[t][static_cast<std::size_t>(kFace[f][0])],
+                                     tetrahedra[t][static_cast<std::size_t>(kFace[f][1])],
+                                     tetrahedra[t][static_cast<std::size_t>(kFace[f][2])]};
+    if (k[0] > k[1]) std::swap(k[0], k[1]);
+    if (k[1] > k[2]) std::swap(k[1], k[2]);
+    if (k[0] > k[1]) std::swap(k[0], k[1]);
+    return k;
   };
-  std::vector<Face> faces;
-  faces.reserve(4 * tetrahedra.size());
+  const auto buckets = static_cast<std::size_t>(static_cast<std::int64_t>(highest) - lowest + 1);
+  std::vector<std::uint32_t> begin(buckets + 1, 0);
   for (std::size_t t = 0; t < tetrahedra.size(); ++t)
-    for (std::uint32_t f = 0; f < 4; ++f) {
-      Face face{{tetrahedra[t][kFace[f][0]], tetrahedra[t][kFace[f][1]], tetrahedra[t][kFace[f][2]]},
-                static_cast<std::uint32_t>(4 * t + f)};
-      std::sort(face.key.begin(), face.key.end());
-      faces.push_back(face);
+    for (int f = 0; f < 4; ++f) ++begin[static_cast<std::size_t>(key_of(t, f)[0] - lowest) + 1];
+  for (std::size_t b = 0; b < buckets; ++b) begin[b + 1] += begin[b];
+  struct Face {
+    std::int32_t second, third;  ///< the face's other two vertices, ascending
+    std::uint32_t face;          ///< 4 · tetrahedron + local face
+    bool operator<(const Face& o) const {
+      return second != o.second ? second < o.second : third != o.third ? third < o.third : face < o.face;
     }
-  std::sort(faces.begin(), faces.end());
+  };
+  std::vector<Face> faces(4 * tetrahedra.size());
+  {
+    std::vector<std::uint32_t> next(begin.begin(), begin.end() - 1);
+    for (std::size_t t = 0; t < tetrahedra.size(); ++t)
+      for (int f = 0; f < 4; ++f) {
+        const auto k = key_of(t, f);
+        faces[next[static_cast<std::size_t>(k[0] - lowest)]++] = {k[1], k[2], static_cast<std::uint32_t>(4 * t + static_cast<std::size_t>(f))};
+      }
+  }
   std::vector<std::array<std::int32_t, 3>> out;
-  for (std::size_t i = 0; i < faces.size();) {
-    std::size_t j = i + 1;
-    while (j < faces.size() && faces[j].key == faces[i].key) ++j;
-    if (j - i == 1) {
-      const auto& q = tetrahedra[faces[i].face / 4];
-      const int* f = kFace[faces[i].face % 4];
-      out.push_back({q[static_cast<std::size_t>(f[0])], q[static_cast<std::size_t>(f[1])], q[static_cast<std::size_t>(f[2])]});
+  for (std::size_t b = 0; b < buckets; ++b) {
+    const auto first = faces.begin() + begin[b], last = faces.begin() + begin[b + 1];
+    std::sort(first, last);
+    for (auto i = first; i != last;) {
+      auto j = i + 1;
+      while (j != last && j->second == i->second && j->third == i->third) ++j;
+      if (j - i == 1) {
+        const auto& q = tetrahedra[i->face / 4];
+        const int* f = kFace[i->face % 4];
+        out.push_back({q[static_cast<std::size_t>(f[0])], q[static_cast<std::size_t>(f[1])], q[static_cast<std::size_t>(f[2])]});
+      }
+      i = j;
     }
-    i = j;
   }
   return out;
 }
