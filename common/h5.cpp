@@ -358,10 +358,11 @@ using detail::unshuffle;
 /// default_threads() threads, as HDF5's own filters would (so readers decode them with the
 /// standard pipeline), and chunks of zeros only are not written (HDF5
 /// leaves them unallocated). `chunk_values(c, range, non_zero)` gives chunk c's values at full
-/// chunk size (zeros beyond the extent), or nullptr for a chunk of zeros, and sets the range of
-/// its values inside the extent and its count of non-zero values. The range of all the values
-/// written, or nullopt on a write error.
-template <class T, class ChunkValues>
+/// chunk size (zeros beyond the extent) as Stored, the file's type T or a narrower unsigned type
+/// (widened as it is shuffled: its byte planes, then zero planes), or nullptr for a chunk of
+/// zeros, and sets the range of its values inside the extent and its count of non-zero values.
+/// The range of all the values written, or nullopt on a write error.
+template <class T, class Stored = T, class ChunkValues>
 std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkGrid& grid, ChunkValues&& chunk_values) {
   const std::int64_t total = grid.count();
   const std::size_t elements = grid.elements();
@@ -377,11 +378,12 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkG
       std::vector<unsigned char>& out = compressed[static_cast<std::size_t>(k)];
       out.clear();
       std::size_t non_zero = 0;
-      const T* values = chunk_values(first + k, ranges[static_cast<std::size_t>(k)], non_zero);
+      const Stored* values = chunk_values(first + k, ranges[static_cast<std::size_t>(k)], non_zero);
       if (!values || non_zero == 0) return;  // left unallocated: read back as the fill value 0
       thread_local std::vector<unsigned char> shuffled;  // per thread, not per chunk
       shuffled.resize(elements * sizeof(T));
-      shuffle(reinterpret_cast<const unsigned char*>(values), elements, sizeof(T), shuffled.data());
+      shuffle(reinterpret_cast<const unsigned char*>(values), elements, sizeof(Stored), shuffled.data());
+      std::fill(shuffled.begin() + static_cast<std::ptrdiff_t>(elements * sizeof(Stored)), shuffled.end(), 0);
       if (!deflate_chunk(shuffled, out)) failed = true;
     });
     if (failed) return std::nullopt;
@@ -413,35 +415,26 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const T* dat
   });
 }
 
-/// write_compressed_chunks of a ChunkedImage of T into a dataset of FileT: T itself (the stored
-/// chunks are compressed in place) or a narrower unsigned type (each stored chunk widened into
-/// per-thread scratch first). Absent chunks are zeros.
+/// write_compressed_chunks of a ChunkedImage of T into a dataset of FileT: T itself or a wider
+/// unsigned type (the stored chunks are widened as they are shuffled). Absent chunks are zeros.
 template <class FileT, class T>
 std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkedImage<T>& image, const ChunkGrid& grid) {
   static_assert(std::is_same_v<FileT, T> || (std::is_unsigned_v<T> && std::is_unsigned_v<FileT> && sizeof(T) < sizeof(FileT)));
-  return write_compressed_chunks<FileT>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
+  return write_compressed_chunks<FileT, T>(ds, grid, [&](std::int64_t c, detail::ValueRange& range, std::size_t& non_zero) {
     const T* stored = image.chunk(c);
     if (!stored) {
       range = range_in_extent<FileT>(grid, c, nullptr);
-      return static_cast<const FileT*>(nullptr);
-    }
-    const FileT* values = nullptr;
-    if constexpr (std::is_same_v<FileT, T>) {
-      values = stored;
-    } else {
-      thread_local std::vector<FileT> wide;  // per pool thread, made once
-      wide.assign(stored, stored + grid.elements());
-      values = wide.data();
+      return static_cast<const T*>(nullptr);
     }
     // Range and non-zero count row by row, each row while it is in L1 (two passes over the
     // chunk cost 2 ms a step on the phantom and labels). Beyond the extent an edge chunk holds
     // zeros (never written): not in the range, nothing to count.
     range = {};
     grid.for_each_row(grid.origin(c), [&](hsize_t, hsize_t from, hsize_t width) {
-      detail::merge(range, detail::value_range(values + from, width));
-      for (hsize_t x = 0; x < width; ++x) non_zero += values[from + x] != FileT{};
+      detail::merge(range, detail::value_range(stored + from, width));
+      for (hsize_t x = 0; x < width; ++x) non_zero += stored[from + x] != T{};
     });
-    return values;
+    return stored;
   });
 }
 
