@@ -101,7 +101,8 @@ std::optional<ChunkedImage<Count>> bin_particles(const BodyParticles& body, cons
   ChunkedImage<Count> counts(layout.shape, stored);
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
   // Counted without atomics: a locked increment serialized the cache misses of the counts (a
-  // quarter of the binning). The particles are cut into `parts` contiguous ranges and the grid
+  // quarter of the binning). The particles are cut into `parts` contiguous ranges (four per
+  // thread, taken as threads come free: one per thread waited for the slower one) and the grid
   // into as many z-slabs, at the voxels of the ranges' first particles; range k increments the
   // voxels of slab k itself and defers the others to a serial pass after the parallel one.
   // Particles are seeded z-major (seed_body_particles) and move with the mesh, so only those that
@@ -109,7 +110,7 @@ std::optional<ChunkedImage<Count>> bin_particles(const BodyParticles& body, cons
   // commute), only slower.
   const auto n = static_cast<std::int64_t>(body.size());
   const auto tetrahedra = static_cast<std::int32_t>(mesh.tets.size());
-  const std::int64_t parts = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 4096 + 1));
+  const std::int64_t parts = std::max<std::int64_t>(1, std::min<std::int64_t>(4 * threads, n / 4096 + 1));
   auto voxel_of_particle = [&](std::int64_t i, std::array<std::int64_t, 3>& v) {
     double sum = 0.0;
     return valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum) &&
