@@ -721,7 +721,13 @@ Writer::Writer(const std::filesystem::path& final_path, FileKind kind, const Pro
   impl_->tmp_path = temporary_path(final_path);
   impl_->kind = kind;
   impl_->schema = &schema(kind);
-  impl_->file = Handle(H5Fcreate(impl_->tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+  // Datasets of kMinMappedBytes or more start on a page boundary, so that readers can map them
+  // (detail::map_values needs their values aligned; unaligned, the 32 MB of particle carriers
+  // were read into fresh memory by every texture step instead).
+  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  if (!fapl.valid() || H5Pset_alignment(fapl.get(), detail::kMinMappedBytes, detail::kMappedAlignment) < 0)
+    throw IoError(fmt::format("cannot set up the HDF5 file access properties for '{}'", impl_->tmp_path.string()));
+  impl_->file = Handle(H5Fcreate(impl_->tmp_path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose);
   if (!impl_->file.valid())
     throw IoError(fmt::format("cannot create '{}' (does the folder exist and is it writable?)",
                               impl_->tmp_path.string()));

@@ -178,6 +178,8 @@ struct Mapped {
 /// (the caller reads the values). The file must not shrink while mapped: filogen's files are
 /// written to a temporary name and renamed into place, never rewritten.
 inline constexpr std::size_t kMinMappedBytes = std::size_t{1} << 22;
+/// Where Writer places datasets of kMinMappedBytes or more in its files: on 4 KiB (page) boundaries.
+inline constexpr std::size_t kMappedAlignment = 4096;
 template <class T>
 std::optional<Mapped> map_values(hid_t ds);
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <fmt/format.h>
 
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -100,67 +101,48 @@ std::optional<ChunkedImage<Count>> bin_particles(const BodyParticles& body, cons
                                                  int threads) {
   ChunkedImage<Count> counts(layout.shape, stored);
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
-  // Counted without atomics: a locked increment serialized the cache misses of the counts (a
-  // quarter of the binning). The particles are cut into `parts` contiguous ranges (four per
-  // thread, taken as threads come free: one per thread waited for the slower one) and the grid
-  // into as many z-slabs, at the voxels of the ranges' first particles; range k increments the
-  // voxels of slab k itself and defers the others to a serial pass after the parallel one.
-  // Particles are seeded z-major (seed_body_particles) and move with the mesh, so only those that
-  // crossed a slab boundary are deferred; any order gives the same counts (integer increments
-  // commute), only slower.
+  std::atomic<bool> overflow{false};
+  // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
+  // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
+  // range of particles per chunk layer, was not measurably faster on the presets.)
   const auto n = static_cast<std::int64_t>(body.size());
+  constexpr std::int64_t kBlock = 1 << 16;
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::int64_t> clipped(static_cast<std::size_t>(blocks), 0), invalid(static_cast<std::size_t>(blocks), -1);
   const auto tetrahedra = static_cast<std::int32_t>(mesh.tets.size());
-  const std::int64_t parts = std::max<std::int64_t>(1, std::min<std::int64_t>(4 * threads, n / 4096 + 1));
-  auto voxel_of_particle = [&](std::int64_t i, std::array<std::int64_t, 3>& v) {
-    double sum = 0.0;
-    return valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum) &&
-           voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh, sum), v);
-  };
-  std::vector<std::int64_t> slab_begin(static_cast<std::size_t>(parts + 1), std::numeric_limits<std::int64_t>::max());
-  slab_begin[0] = std::numeric_limits<std::int64_t>::min();
-  for (std::int64_t k = 1; k < parts; ++k) {
-    std::array<std::int64_t, 3> v{};
-    slab_begin[static_cast<std::size_t>(k)] =
-        std::max(slab_begin[static_cast<std::size_t>(k - 1)], voxel_of_particle(k * n / parts, v) ? v[0] : 0);
-  }
-  struct Part {
-    std::int64_t clipped = 0, invalid = -1;
-    bool overflow = false, unstored = false;
-    std::vector<Count*> deferred;
-  };
-  std::vector<Part> part(static_cast<std::size_t>(parts));
-  parallel_for(parts, threads, [&](std::int64_t k) {
-    Part& r = part[static_cast<std::size_t>(k)];
-    const std::int64_t z_begin = slab_begin[static_cast<std::size_t>(k)], z_end = slab_begin[static_cast<std::size_t>(k + 1)];
-    for (std::int64_t i = k * n / parts; i < (k + 1) * n / parts; ++i) {
+  std::atomic<bool> unstored{false};
+  parallel_for(blocks, threads, [&](std::int64_t b) {
+    // Counted in locals: neighbouring blocks' entries share a cache line.
+    std::int64_t block_clipped = 0, block_invalid = -1;
+    for (std::int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
       double sum = 0.0;
       if (!valid_carrier(body, static_cast<std::size_t>(i), tetrahedra, sum)) {
-        if (r.invalid < 0) r.invalid = i;
+        if (block_invalid < 0) block_invalid = i;
         continue;
       }
       std::array<std::int64_t, 3> v{};
       if (!voxel_of(particle_position(body, static_cast<std::size_t>(i), mesh, sum), v)) {
-        ++r.clipped;
+        ++block_clipped;
         continue;
       }
       Count* c = counts.find(v[0], v[1], v[2]);
       if (!c) {
-        r.unstored = true;
+        unstored = true;
         continue;
       }
-      if (v[0] < z_begin || v[0] >= z_end) r.deferred.push_back(c);
-      else if ((*c)++ == std::numeric_limits<Count>::max()) r.overflow = true;
+      if (std::atomic_ref<Count>(*c).fetch_add(1, std::memory_order_relaxed) == std::numeric_limits<Count>::max())
+        overflow.store(true, std::memory_order_relaxed);
     }
+    clipped[static_cast<std::size_t>(b)] = block_clipped;
+    invalid[static_cast<std::size_t>(b)] = block_invalid;
   });
-  bool overflow = false, unstored = false;
+  for (std::size_t b = 0; b < clipped.size(); ++b) stats.clipped_particles += clipped[b];
   stats.invalid_carrier = -1;
-  for (Part& r : part) {
-    stats.clipped_particles += r.clipped;
-    if (stats.invalid_carrier < 0) stats.invalid_carrier = r.invalid;  // the first
-    overflow |= r.overflow;
-    unstored |= r.unstored;
-    for (Count* c : r.deferred) overflow |= (*c)++ == std::numeric_limits<Count>::max();
-  }
+  for (std::int64_t i : invalid)
+    if (i >= 0) {
+      stats.invalid_carrier = i;  // the first
+      break;
+    }
   if (overflow) return std::nullopt;
   if (unstored)
     throw std::logic_error("phantom_counts: a body particle lies outside the bounding box of every tetrahedron of the "

@@ -1344,7 +1344,15 @@ TEST(H5Reader, ViewsOfLargeUncompressedDatasetsAreTheFilesValuesAndOutliveTheRea
     EXPECT_EQ(b->shape, (std::vector<std::size_t>{kParticles, 4}));
     EXPECT_TRUE(std::ranges::equal(b->values, barycentric)) << step;
     EXPECT_TRUE(std::ranges::equal(t->values, tet)) << step;
-    // Mapped: step 0's file is in this process's mappings while the view lives.
+    // Mapped: step 0's file is in this process's mappings while the view lives, and the writer
+    // put the large dataset on a page boundary (unaligned values are read instead).
+    {
+      const hid_t file = H5Fopen((dir.path() / "0000" / "texture.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+      const hid_t ds = H5Dopen2(file, "/particles/body/barycentric", H5P_DEFAULT);
+      EXPECT_EQ(H5Dget_offset(ds) % h5::detail::kMappedAlignment, 0u);
+      H5Dclose(ds);
+      H5Fclose(file);
+    }
     std::ifstream maps("/proc/self/maps");
     const std::string all((std::istreambuf_iterator<char>(maps)), std::istreambuf_iterator<char>());
     EXPECT_NE(all.find("0000/texture.h5"), std::string::npos) << step;
