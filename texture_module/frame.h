@@ -104,7 +104,8 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
 /// The phantom of Eq. 13 as particle counts per voxel (I(x) = Q · count): body and filopodium
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
 /// result does not depend on `threads`); each body particle at its particle_position in `mesh`
-/// (computed here, never stored). Also counts particles outside the grid and body particles whose
+/// (computed here in the grid's voxel units, in float, so a particle within a few 1e-5 voxel of
+/// a voxel face may count in the neighbour; never stored). Also counts particles outside the grid and body particles whose
 /// voxel is not in M_b (not labelled kBodyLabel), and checks every body particle's carrier
 /// (valid_carrier): one that is not valid is not binned, and the first such is reported in
 /// stats.invalid_carrier for the caller to raise (throw_invalid_carrier, naming the file). Chunks
