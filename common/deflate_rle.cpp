@@ -133,7 +133,7 @@ void huffman_lengths(const std::uint32_t* freq, std::size_t n, std::uint32_t lim
       parent[a] = parent[b] = static_cast<std::uint16_t>(next);
       ++next;
     }
-    std::array<std::uint8_t, 2 * kLitLenSymbols> depth{};
+    std::array<std::uint8_t, 2 * kLitLenSymbols> depth{};  // ≤ 46 for counts that fit in 32 bits
     std::uint32_t deepest = 0;
     for (std::size_t k = 2 * used - 2; k-- > 0;) {  // the root (2·used − 2) has depth 0
       depth[k] = static_cast<std::uint8_t>(depth[parent[k]] + 1);

@@ -329,20 +329,21 @@ void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t 
 // The images are a few byte planes of long runs (background, zero high bytes, a label along a
 // row) and at most one of small noisy values (the phantom's counts, the camera's noise), which is
 // what it codes well; longer-distance matches would find next to nothing in them. Figures:
-// filogen-bench-images (one thread) on frame 4 of an overexpressing run, docs/benchmarks/images.txt:
-// a phantom in 5.6 ms and 0.36 MB, against 26 ms and 0.36 MB for zlib's run-length strategy, 27 ms
-// and 0.52 MB for zlib's default (HDF5's own filter), 41 ms and 0.44 MB for libdeflate level 1,
-// and 13 ms and 0.41 MB for the split coding we used before (zlib's run-length strategy on the
-// planes with content, fixed-Huffman runs for the rest); the labels in 1.5 ms and 0.048 MB
-// (split: 2.8 ms, 0.087 MB); the camera's image in 9 ms and 0.58 MB (libdeflate: 16 ms, 0.58 MB).
-bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out) {
+// filogen-bench-images (one thread) on frame 20 of an overexpressing run,
+// docs/benchmarks/images.txt: a phantom in 6.4 ms and 0.367 MB, against 29.5 ms and 0.365 MB for
+// zlib's run-length strategy, 31.5 ms and 0.533 MB for zlib's default (HDF5's own filter) and
+// 42 ms and 0.452 MB for libdeflate level 1; the labels in 1.4 ms and 0.053 MB (zlib's
+// run-length strategy 9.1 ms, same size); the camera's image in 5.4 ms and 0.573 MB (libdeflate
+// 13.1 ms, 0.583 MB). The coding we used before (zlib's run-length strategy on the planes with
+// content, fixed-Huffman runs for the rest, libdeflate for noisy images) took 13 ms for 0.41 MB
+// on a phantom and 2.8 ms for 0.087 MB on the labels (frame 4).
+void deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out) {
   // Coded into per-thread scratch of the coder's bound, then copied out at its real size (a few
   // KB): sizing `out` to the bound zeroed that much per chunk, and its fresh pages each batch.
   thread_local std::vector<unsigned char> scratch;
   const std::size_t bound = deflate_rle_dynamic_bound(shuffled.size());
   if (scratch.size() < bound) scratch.resize(bound);
   out.assign(scratch.data(), scratch.data() + deflate_rle_dynamic(shuffled.data(), shuffled.size(), scratch.data()));
-  return true;
 }
 
 }  // namespace detail
@@ -371,7 +372,6 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkG
   std::vector<std::vector<unsigned char>> compressed(static_cast<std::size_t>(std::min(total, kBatch)));
   std::vector<detail::ValueRange> ranges(compressed.size());
   detail::ValueRange range;
-  std::atomic<bool> failed{false};
   for (std::int64_t first = 0; first < total; first += kBatch) {
     const std::int64_t count = std::min(kBatch, total - first);
     parallel_for(count, default_threads(), [&](std::int64_t k) {
@@ -384,9 +384,8 @@ std::optional<detail::ValueRange> write_compressed_chunks(hid_t ds, const ChunkG
       shuffled.resize(elements * sizeof(T));
       shuffle(reinterpret_cast<const unsigned char*>(values), elements, sizeof(Stored), shuffled.data());
       std::fill(shuffled.begin() + static_cast<std::ptrdiff_t>(elements * sizeof(Stored)), shuffled.end(), 0);
-      if (!deflate_chunk(shuffled, out)) failed = true;
+      deflate_chunk(shuffled, out);
     });
-    if (failed) return std::nullopt;
     for (std::int64_t k = 0; k < count; ++k) {
       detail::merge(range, ranges[static_cast<std::size_t>(k)]);
       const std::vector<unsigned char>& out = compressed[static_cast<std::size_t>(k)];

@@ -135,8 +135,8 @@ constexpr std::array<hsize_t, 3> kImageChunk = {hsize_t(kImageChunkZyx[0]), hsiz
 void shuffle(const unsigned char* values, std::size_t elements, std::size_t size, unsigned char* out);
 void unshuffle(const unsigned char* shuffled, std::size_t elements, std::size_t size, unsigned char* out);
 /// Deflates one shuffled chunk into `out` as one zlib stream (deflate_rle_dynamic; h5.cpp has the
-/// figures of the choice). False on failure. (Declared here for filogen-bench-images.)
-bool deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out);
+/// figures of the choice). (Declared here for filogen-bench-images.)
+void deflate_chunk(const std::vector<unsigned char>& shuffled, std::vector<unsigned char>& out);
 
 /// Reads the whole of a chunked 3-D dataset whose filters are exactly shuffle then deflate (the
 /// images Writer writes, and the same pipeline written by HDF5's own filters, h5py or a user's
