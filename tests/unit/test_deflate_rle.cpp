@@ -125,5 +125,24 @@ TEST(DeflateRle, DynamicCodesAreLengthLimitedAndComplete) {
   expect_round_trip(std::vector<std::uint8_t>(2, 9), "one symbol, no match");
 }
 
+// Random mixtures of runs (of random bytes and lengths, across deflate's 258-byte limit) and
+// stretches of noise with a random alphabet size, of random total lengths.
+TEST(DeflateRle, RandomMixturesOfRunsAndNoise) {
+  Rng rng(5, "test", 0, 0);
+  for (int trial = 0; trial < 300; ++trial) {
+    std::vector<std::uint8_t> in;
+    const std::size_t target = rng.below(trial < 100 ? 64 : 20000);
+    const std::uint64_t alphabet = 1 + rng.below(trial % 3 == 0 ? 256 : 8);
+    while (in.size() < target) {
+      if (rng.below(2) == 0) in.insert(in.end(), 1 + rng.below(600), static_cast<std::uint8_t>(rng.below(256)));
+      else
+        for (std::uint64_t k = 1 + rng.below(300); k > 0; --k) in.push_back(static_cast<std::uint8_t>(rng.below(alphabet)));
+    }
+    in.resize(target);
+    expect_round_trip(in, "trial " + std::to_string(trial));
+    if (HasFailure()) return;
+  }
+}
+
 }  // namespace
 }  // namespace filogen
