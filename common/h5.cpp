@@ -8,7 +8,6 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
-#include <bit>
 #include <cstring>
 #include <map>
 #include <memory>
@@ -891,15 +890,19 @@ struct Reader::Impl {
   /// once, straight into the type the caller wants.
   std::set<std::string> checked_on_read;
 
-  /// The layout's entry for `path`, which must be of type T (std::logic_error otherwise: a
-  /// programming error).
+  /// The layout's entry for `path` (std::logic_error when there is none: a programming error).
+  const DatasetSpec& spec(const std::string& path) const {
+    const DatasetSpec* s = schema(kind).find(path);
+    if (!s) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
+    return *s;
+  }
+  /// The same, which must be of type T (std::logic_error otherwise).
   template <class T>
   const DatasetSpec& typed_spec(const std::string& path) const {
-    const DatasetSpec* spec = schema(kind).find(path);
-    if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(kind)));
-    if (spec->dtype != dtype_for<T>())
-      throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(spec->dtype), to_string(dtype_for<T>())));
-    return *spec;
+    const DatasetSpec& s = spec(path);
+    if (s.dtype != dtype_for<T>())
+      throw std::logic_error(fmt::format("{} is {}, not {}", path, to_string(s.dtype), to_string(dtype_for<T>())));
+    return s;
   }
   /// The shape validation found for dataset `path`.
   std::vector<std::size_t> validated_shape(const std::string& path) const {
@@ -1036,11 +1039,10 @@ View<T> Reader::view(const std::string& path) const {
 }
 
 Array<float> Reader::read_as_float(const std::string& path) const {
-  const DatasetSpec* spec = schema(impl_->kind).find(path);
-  if (!spec) throw std::logic_error(fmt::format("{} is not a dataset of the {} layout", path, to_string(impl_->kind)));
-  if (spec->dtype == Dtype::string) throw std::logic_error(fmt::format("{} is a string dataset", path));
+  const DatasetSpec& spec = impl_->spec(path);
+  if (spec.dtype == Dtype::string) throw std::logic_error(fmt::format("{} is a string dataset", path));
   return impl_->read_dataset<float>(
-      *spec,
+      spec,
       [](detail::Buffer& kept) {
         return std::visit(
             [](const auto& values) {
@@ -1052,7 +1054,7 @@ Array<float> Reader::read_as_float(const std::string& path) const {
             },
             kept);
       },
-      [dtype = spec->dtype](hid_t ds, float* out) { return detail::read_all_as_float(ds, dtype, out); });
+      [dtype = spec.dtype](hid_t ds, float* out) { return detail::read_all_as_float(ds, dtype, out); });
 }
 
 #define FILOGEN_READER_TYPE(T)                             \
