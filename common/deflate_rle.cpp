@@ -102,16 +102,20 @@ constexpr std::size_t kCodeLengthSymbols = 19;
 /// Huffman code lengths of at most `limit` bits for the symbols of frequencies `freq[0, n)` (0:
 /// unused, length 0), by the two-queue construction on the sorted frequencies; when the tree is
 /// deeper than `limit`, the frequencies are halved (kept ≥ 1) and the tree built again, which
-/// keeps the code complete and near-optimal. At least two symbols must be used.
+/// keeps the code complete and near-optimal. With fewer than two symbols used, the first unused
+/// ones join with weight 1, as inflate requires a complete code (n ≥ 2).
 void huffman_lengths(const std::uint32_t* freq, std::size_t n, std::uint32_t limit, std::uint8_t* lengths) {
   std::array<std::uint32_t, kLitLenSymbols> weight{};
   std::array<std::uint16_t, kLitLenSymbols> symbol{};
-  std::size_t used = 0;
+  const auto present = static_cast<std::size_t>(std::count_if(freq, freq + n, [](std::uint32_t f) { return f > 0; }));
+  std::size_t joining = present < 2 ? 2 - present : 0, used = 0;
   for (std::size_t s = 0; s < n; ++s) {
     lengths[s] = 0;
-    if (freq[s] > 0) symbol[used++] = static_cast<std::uint16_t>(s);
+    if (freq[s] == 0 && joining == 0) continue;
+    if (freq[s] == 0) --joining;
+    weight[used] = std::max<std::uint32_t>(freq[s], 1);
+    symbol[used++] = static_cast<std::uint16_t>(s);
   }
-  for (std::size_t s = 0; s < used; ++s) weight[s] = freq[symbol[s]];
   for (;;) {
     // Leaves 0 … used-1 sorted by weight, internal nodes used … 2·used-2 in order of creation
     // (non-decreasing weight), parent[] of every node but the root.
@@ -201,9 +205,8 @@ std::size_t deflate_rle_dynamic(const std::uint8_t* in, std::size_t n, std::uint
   for (std::size_t v = 0; v < 256; ++v)
     freq[v] += literal_freq[0][v] + literal_freq[1][v] + literal_freq[2][v] + literal_freq[3][v];
   freq[256] = 1;  // end of block
-  // 2. The codes: literal/length lengths (≤ 15 bits, at least two symbols, as inflate requires of
-  //    a complete code), one distance code (distance 1, symbol 0) of one bit.
-  if (std::count_if(freq.begin(), freq.end(), [](std::uint32_t f) { return f > 0; }) < 2) ++freq[freq[0] ? 1 : 0];
+  // 2. The codes: literal/length lengths (≤ 15 bits), one distance code (distance 1, symbol 0)
+  //    of one bit.
   std::array<std::uint8_t, kLitLenSymbols> litlen_lengths{};
   huffman_lengths(freq.data(), kLitLenSymbols, 15, litlen_lengths.data());
   std::array<Code, kLitLenSymbols> litlen{};
@@ -242,8 +245,6 @@ std::size_t deflate_rle_dynamic(const std::uint8_t* in, std::size_t n, std::uint
       for (; run > 0; --run) item(v);
     }
   }
-  if (std::count_if(cl_freq.begin(), cl_freq.end(), [](std::uint32_t f) { return f > 0; }) < 2)
-    ++cl_freq[cl_freq[0] ? 1 : 0];
   std::array<std::uint8_t, kCodeLengthSymbols> cl_lengths{};
   huffman_lengths(cl_freq.data(), kCodeLengthSymbols, 7, cl_lengths.data());
   std::array<Code, kCodeLengthSymbols> cl_codes{};
