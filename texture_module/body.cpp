@@ -177,7 +177,7 @@ void throw_invalid_carrier(const BodyParticles& particles, std::size_t i, const 
   double sum = 0.0;
   for (std::size_t k = 0; k < 4; ++k) {
     const double l = particles.barycentric[4 * i + k];
-    if (!(l >= -1e-4 && l <= 1.0 + 1e-4))
+    if (!(l >= -kBarycentricSlack && l <= 1.0 + kBarycentricSlack))
       throw InputError(fmt::format("{}: /particles/body/barycentric[{}][{}] = {} is outside [0, 1] (tolerance 1e-4): "
                                    "the particle is outside its tetrahedron {}",
                                    what, i, k, l, t));

@@ -45,36 +45,34 @@ struct BodyParticles {
   }
 };
 
+/// The carrier rule's tolerances: each λ in [−kBarycentricSlack, 1 + kBarycentricSlack], Σλ within
+/// kBarycentricSumSlack of 1 (float carriers of points on a face or a vertex, a little rounding).
+inline constexpr double kBarycentricSlack = 1e-4, kBarycentricSumSlack = 1e-3;
+
 /// Whether particle i's carrier is one of a mesh of `tetrahedra` tetrahedra: tetrahedron index in
-/// [0, tetrahedra), barycentric coordinates in [−1e-4, 1 + 1e-4] (NaN fails) summing to 1
-/// within 1e-3 (check_body_particles' rule). `sum` gets Σλ.
+/// [0, tetrahedra), barycentric coordinates within the slack of [0, 1] (NaN fails) summing to 1
+/// within kBarycentricSumSlack (check_body_particles' rule). `sum` gets Σλ.
 inline bool valid_carrier(const BodyParticles& particles, std::size_t i, std::int32_t tetrahedra, double& sum) {
   // Bitwise, not short-circuit, so that the test is one well-predicted branch per particle.
   const float* b = particles.barycentric.data() + 4 * i;
   const double l0 = b[0], l1 = b[1], l2 = b[2], l3 = b[3];
-  constexpr double lo = -1e-4, hi = 1.0 + 1e-4;
+  constexpr double lo = -kBarycentricSlack, hi = 1.0 + kBarycentricSlack;
   sum = l0 + l1 + l2 + l3;
   return (static_cast<std::uint32_t>(particles.tet[i]) < static_cast<std::uint32_t>(tetrahedra)) &
          (l0 >= lo) & (l0 <= hi) & (l1 >= lo) & (l1 <= hi) & (l2 >= lo) & (l2 <= hi) & (l3 >= lo) & (l3 <= hi) &
-         (std::abs(sum - 1.0) <= 1e-3);
+         (std::abs(sum - 1.0) <= kBarycentricSumSlack);
 }
 
-/// Particle i's position in `mesh` [µm] given Σλ = `sum` of its carrier: Σ λ_k v_k of its
-/// tetrahedron (λ normalised by their sum, by one reciprocal), rounded to float as the phantom
-/// bins it.
-inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh,
-                                              double sum) {
+/// Particle i's position in `mesh` [µm]: Σ λ_k v_k of its tetrahedron (λ normalised by their sum,
+/// by one reciprocal), rounded to float. The phantom bins the same combination in the grid's
+/// voxel units, in float (frame.h, phantom_counts).
+inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
   const float* b = particles.barycentric.data() + 4 * i;
   const auto& tet = mesh.tets[static_cast<std::size_t>(particles.tet[i])];
-  const double inverse_sum = 1.0 / sum;
+  const double inverse_sum = 1.0 / (double{b[0]} + double{b[1]} + double{b[2]} + double{b[3]});
   Vec3 p;
   for (std::size_t k = 0; k < 4; ++k) p = p + (double{b[k]} * inverse_sum) * mesh.vertices[static_cast<std::size_t>(tet[k])];
   return {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
-}
-/// The same, summing the carrier's λ itself.
-inline std::array<float, 3> particle_position(const BodyParticles& particles, std::size_t i, const TetMesh& mesh) {
-  const float* b = particles.barycentric.data() + 4 * i;
-  return particle_position(particles, i, mesh, double{b[0]} + double{b[1]} + double{b[2]} + double{b[3]});
 }
 /// Every particle's position in `mesh`, [n][3] µm (x, y, z) (for tests and inspection).
 std::vector<float> particle_positions(const BodyParticles& particles, const TetMesh& mesh, int threads);
@@ -127,7 +125,7 @@ double max_vertex_displacement_um(const TetMesh& previous, const TetMesh& next);
 
 /// Checks particle carriers read from a texture.h5 (`what` names the file): tetrahedron indices
 /// in [0, n_tetrahedra of `mesh`), barycentric coordinates in [−1e-4, 1 + 1e-4] summing to 1
-/// within 1e-3. Throws InputError naming the dataset, the particle, the value and the allowed
+/// within 1e-3 (valid_carrier). Throws InputError naming the dataset, the particle, the value and the allowed
 /// range.
 void check_body_particles(const BodyParticles& particles, const TetMesh& mesh, const std::string& what);
 /// The InputError check_body_particles throws for particle i, whose carrier is not valid_carrier.

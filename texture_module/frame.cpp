@@ -91,8 +91,6 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
 
 namespace {
 
-/// The particles binned into counts of type Count on the chunks `stored` (phantom_counts), or
-/// nullopt when a voxel's count would not fit in Count.
 /// Four floats or ints in one SSE register (GCC's vector extensions): the x, y, z of a vertex.
 using F4 = float __attribute__((vector_size(16)));
 using I4 = std::int32_t __attribute__((vector_size(16)));
@@ -118,6 +116,8 @@ struct VoxelUnits {
   }
 };
 
+/// The particles binned into counts of type Count on the chunks `stored` (phantom_counts), or
+/// nullopt when a voxel's count would not fit in Count.
 template <class Count, class VoxelOf>
 std::optional<ChunkedImage<Count>> bin_particles(const Grid& grid, const BodyParticles& body, const TetMesh& mesh,
                                                  const std::vector<float>& filopodium_positions,
@@ -128,8 +128,10 @@ std::optional<ChunkedImage<Count>> bin_particles(const Grid& grid, const BodyPar
   stats.clipped_particles = stats.body_particles_outside_mask = 0;
   std::atomic<bool> overflow{false};
   // Blocks of particles in parallel, counted with atomic increments: integer increments commute,
-  // so the counts do not depend on the thread count or schedule. (Counting without atomics, one
-  // range of particles per chunk layer, was not measurably faster on the presets.)
+  // so the counts do not depend on the thread count or schedule. (Counting without atomics, each
+  // thread in its own z-slab with the particles that crossed into another deferred, was 1-2 ms
+  // faster in filogen-bench-texture but no faster in a real run, where the cell turns and most
+  // particles were deferred: docs/texture.md.)
   const auto n = static_cast<std::int64_t>(body.size());
   constexpr std::int64_t kBlock = 1 << 16;
   const std::int64_t blocks = (n + kBlock - 1) / kBlock;

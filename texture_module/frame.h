@@ -105,8 +105,8 @@ LabelImage label_image(const TetMesh& body, const std::vector<Branch>& branches,
 /// particles binned by the voxel containing them (in parallel; counts are exact integers, so the
 /// result does not depend on `threads`); each body particle at its particle_position in `mesh`
 /// (computed here in the grid's voxel units, in float, so a particle within a few 1e-5 voxel of
-/// a voxel face may count in the neighbour; never stored). Also counts particles outside the grid and body particles whose
-/// voxel is not in M_b (not labelled kBodyLabel), and checks every body particle's carrier
+/// a voxel face may count in the neighbour; never stored). Also counts particles outside the
+/// grid and body particles whose voxel is not in M_b (not labelled kBodyLabel), and checks every body particle's carrier
 /// (valid_carrier): one that is not valid is not binned, and the first such is reported in
 /// stats.invalid_carrier for the caller to raise (throw_invalid_carrier, naming the file). Chunks
 /// are stored where a tetrahedron of `mesh` (each body particle is a convex combination of its
