@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "common/build_id.h"
 #include "common/error.h"
 #include "common/sha256.h"
 #include "common/log.h"
@@ -151,28 +152,46 @@ CoupledSystem::CoupledSystem(const TetBody& body, Eigen::VectorXd x, Eigen::Vect
 }
 
 void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
-  LinearizedObject rest;
-  rest.mass = body_mass;
-  rest.drag = body_drag;
   const Eigen::VectorXd X = body.rest_positions();
-  body.internal_forces_and_stiffness(X, rest.g, rest.K);
-  add_handle_springs(handle, X, rest);
-  rest.f = Eigen::VectorXd::Zero(X.size());
-  Eigen::SparseMatrix<double> A;
-  Eigen::VectorXd b;
-  implicit_euler_system(rest, Eigen::VectorXd::Zero(X.size()), settings.step_s, settings.damping, &A, b);
-  // The key is the matrix itself (and the factor's format and CHOLMOD's version).
-  Sha256 key_hash;
-  key_hash.update(fmt::format("body factor v1 | CHOLMOD {}.{}.{} | n {} nnz {} |", CHOLMOD_MAIN_VERSION,
-                              CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION, A.rows(), A.nonZeros()));
-  key_hash.update(reinterpret_cast<const char*>(A.outerIndexPtr()), sizeof(int) * static_cast<std::size_t>(A.outerSize() + 1));
-  key_hash.update(reinterpret_cast<const char*>(A.innerIndexPtr()), sizeof(int) * static_cast<std::size_t>(A.nonZeros()));
-  key_hash.update(reinterpret_cast<const char*>(A.valuePtr()), sizeof(double) * static_cast<std::size_t>(A.nonZeros()));
-  const std::string key = key_hash.hex_digest();
-  const auto file = settings.factor_cache_dir
-                        ? std::optional(*settings.factor_cache_dir / fmt::format("body-factor-{}.bin", key.substr(0, 16)))
-                        : std::nullopt;
-  if (!(file && factor.solver.load(*file, key, A))) {
+  // The cache key names everything the rest-state matrix is made of (the rest mesh, the
+  // material, the vertices' mass and drag, the handle springs, h and the damping), the factor's
+  // format and CHOLMOD's version, and the program's build ID, which stands for the code that
+  // assembles and factorizes it (a rebuild that changes that code changes the ID). So a cached
+  // factor is read without assembling the matrix; without a build ID nothing is cached.
+  std::optional<std::filesystem::path> file;
+  std::string key;
+  if (settings.factor_cache_dir) {
+    if (const auto build = program_build_id()) {
+      const BodyMaterial& mat = body.material();
+      Sha256 h;
+      h.update(fmt::format("body factor v2 | CHOLMOD {}.{}.{} | build {} | n {} m {} | E {:a} nu {:a} rho {:a} nodal {} | "
+                           "h {:a} rK {:a} rM {:a} | handle {} x {:a} |",
+                           CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION, *build, body.vertex_count(),
+                           body.tetrahedron_count(), mat.young_modulus_pn_per_um2, mat.poisson, mat.density,
+                           mat.average_nodal_pressure, settings.step_s, settings.damping.stiffness_s,
+                           settings.damping.mass_per_s, handle.vertices.size(), handle.stiffness_pn_per_um));
+      auto bytes = [&](const auto& v) { h.update(v.data(), sizeof(v[0]) * static_cast<std::size_t>(v.size())); };
+      bytes(X);
+      bytes(body.tetrahedra());
+      bytes(body_mass);
+      bytes(body_drag);
+      bytes(handle.vertices);
+      key = h.hex_digest();
+      file = *settings.factor_cache_dir / fmt::format("body-factor-{}.bin", key.substr(0, 16));
+    } else {
+      log::warn("this program has no build ID (linked with --build-id=none): the body's rest-state factor is not cached");
+    }
+  }
+  if (!(file && factor.solver.load(*file, key, X.size()))) {
+    LinearizedObject rest;
+    rest.mass = body_mass;
+    rest.drag = body_drag;
+    body.internal_forces_and_stiffness(X, rest.g, rest.K);
+    add_handle_springs(handle, X, rest);
+    rest.f = Eigen::VectorXd::Zero(X.size());
+    Eigen::SparseMatrix<double> A;
+    Eigen::VectorXd b;
+    implicit_euler_system(rest, Eigen::VectorXd::Zero(X.size()), settings.step_s, settings.damping, &A, b);
     factor.solver.factorize(A, "cell body (rest state)");
     ++factorizations;
     ++times.factorizations;

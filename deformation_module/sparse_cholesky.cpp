@@ -121,7 +121,7 @@ void SparseCholesky::save(const std::filesystem::path& file, const std::string& 
   write_file_atomically(file, out);
 }
 
-bool SparseCholesky::load(const std::filesystem::path& file, const std::string& key, const Eigen::SparseMatrix<double>& A) {
+bool SparseCholesky::load(const std::filesystem::path& file, const std::string& key, Eigen::Index rows) {
   Impl& s = *impl_;
   if (s.kind != Kind::body || key.size() != kFactorKeyBytes) return false;
   std::ifstream in(file, std::ios::binary | std::ios::ate);
@@ -137,7 +137,7 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   in.read(reinterpret_cast<char*>(h), sizeof(h));
   if (!in || std::memcmp(magic, kFactorMagic, sizeof(magic)) != 0 || stored != key) return false;
   const std::uint64_t n = h[0], nsuper = h[2], ssize = h[3], xsize = h[4];
-  if (n != static_cast<std::uint64_t>(A.rows()) || h[1] != n || h[8] != 1 || nsuper == 0 || nsuper > n) return false;
+  if (n != static_cast<std::uint64_t>(rows) || h[1] != n || h[8] != 1 || nsuper == 0 || nsuper > n) return false;
   const std::uint64_t expected = sizeof(magic) + kFactorKeyBytes + sizeof(h) +
                                  sizeof(int) * (2 * n + 3 * (nsuper + 1) + ssize) + sizeof(double) * xsize;
   if (file_size != expected) return false;
@@ -175,8 +175,8 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
     return false;
   }
   s.solver.adopt(L);
-  s.outer.assign(A.outerIndexPtr(), A.outerIndexPtr() + A.outerSize() + 1);
-  s.inner.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+  s.outer.clear();  // the pattern is not known: a later factorize() analyzes its matrix
+  s.inner.clear();
   return true;
 }
 

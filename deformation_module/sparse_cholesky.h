@@ -36,11 +36,11 @@ class SparseCholesky {
   /// with `key`, so that another process can load() it instead of factorizing the same matrix.
   /// Throws IoError; std::logic_error before factorize() or for the tree kind.
   void save(const std::filesystem::path& file, const std::string& key) const;
-  /// Reads a factor save() wrote for `key` as the factorization of `A` (whose pattern later
-  /// factorize() calls compare against); false, and nothing changed, when the file is absent,
-  /// damaged, or of another key or size. The solves are then bit-identical to those after
-  /// factorize(A) in the process that saved it.
-  bool load(const std::filesystem::path& file, const std::string& key, const Eigen::SparseMatrix<double>& A);
+  /// Reads a factor save() wrote for `key` as the factorization of a `rows` × `rows` matrix;
+  /// false, and nothing changed, when the file is absent, damaged, or of another key or size.
+  /// The solves are then bit-identical to those after factorize() in the process that saved it;
+  /// a later factorize() analyzes its matrix afresh.
+  bool load(const std::filesystem::path& file, const std::string& key, Eigen::Index rows);
 
   int analyses() const;
   int factorizations() const;

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
@@ -118,18 +119,29 @@ struct TetBody::Impl {
   std::vector<std::array<Vector3d, 4>> grad_n;  // n_a = ∇N_a per tet
   std::vector<double> lumped;                   // V_n
 
-  Eigen::SparseMatrix<double> pattern;  // fixed pattern, zero values
-  // Offset in the value array of entry (row 3·v_a, column 3·v_b + c): index ((t·4 + a)·4 + b)·3 + c.
-  std::vector<StorageIndex> tet_offsets;
-
-  // Nodal averaging only: star of every vertex n (sorted vertices of its incident tets, CSR), the
-  // incident tets of n (CSR) with the local star index of each of their 4 vertices, and the value
-  // offsets of the 3×3 blocks of all star pairs (|s|² · 3 per vertex, (i·|s| + j)·3 + c).
-  std::vector<std::int32_t> star_ptr, star;
-  std::vector<std::int32_t> inc_ptr, inc_tet;
-  std::vector<std::array<std::int32_t, 4>> inc_local;
-  std::vector<std::int64_t> node_off_ptr;
-  std::vector<StorageIndex> node_offsets;
+  /// The stiffness's fixed sparsity pattern and where each tetrahedron's blocks go in it: built
+  /// on the first assembly (stiffness_pattern()), so a body whose steps only need K·v
+  /// (internal_forces_and_stiffness_product with a reused factor) never spends the memory.
+  struct Pattern {
+    Eigen::SparseMatrix<double> pattern;  // fixed pattern, zero values
+    // Offset in the value array of entry (row 3·v_a, column 3·v_b + c): index ((t·4 + a)·4 + b)·3 + c.
+    std::vector<StorageIndex> tet_offsets;
+    // Nodal averaging only: star of every vertex n (sorted vertices of its incident tets, CSR), the
+    // incident tets of n (CSR) with the local star index of each of their 4 vertices, and the value
+    // offsets of the 3×3 blocks of all star pairs (|s|² · 3 per vertex, (i·|s| + j)·3 + c).
+    std::vector<std::int32_t> star_ptr, star;
+    std::vector<std::int32_t> inc_ptr, inc_tet;
+    std::vector<std::array<std::int32_t, 4>> inc_local;
+    std::vector<std::int64_t> node_off_ptr;
+    std::vector<StorageIndex> node_offsets;
+  };
+  mutable std::once_flag pattern_once;
+  mutable Pattern lazy_pattern;
+  const Pattern& stiffness_pattern() const {
+    std::call_once(pattern_once, [this] { lazy_pattern = build_pattern(); });
+    return lazy_pattern;
+  }
+  Pattern build_pattern() const;
 
   std::int32_t n() const { return static_cast<std::int32_t>(rest.size()); }
   std::int32_t m() const { return static_cast<std::int32_t>(tets.size()); }
@@ -198,6 +210,8 @@ struct TetBody::Impl {
   }
 
   void assemble(const std::vector<Polar>& pol, Eigen::SparseMatrix<double>& K) const {
+    const Pattern& P = stiffness_pattern();
+    const Eigen::SparseMatrix<double>& pattern = P.pattern;
     bool same = K.rows() == pattern.rows() && K.cols() == pattern.cols() && K.isCompressed() &&
                 K.nonZeros() == pattern.nonZeros();
     if (same) {
@@ -215,7 +229,7 @@ struct TetBody::Impl {
       std::array<Vector3d, 4> mr;
       for (int a = 0; a < 4; ++a) mr[a] = pol[t].R * grad_n[t][a];
       const double V = rest_volume[t];
-      const StorageIndex* off = &tet_offsets[static_cast<std::size_t>(t) * 48];
+      const StorageIndex* off = &P.tet_offsets[static_cast<std::size_t>(t) * 48];
       for (int a = 0; a < 4; ++a) {
         for (int b = 0; b < 4; ++b) {
           // block(r, c) = V [μ (m_a·m_b) δ_rc + μ m_b[r] m_a[c] + cvol m_a[r] m_b[c]]
@@ -234,15 +248,15 @@ struct TetBody::Impl {
     std::vector<Vector3d> w;
     for (std::int32_t nd = 0; nd < n(); ++nd) {
       if (lumped[nd] <= 0) continue;
-      const std::int32_t s0 = star_ptr[nd], ns = star_ptr[nd + 1] - s0;
+      const std::int32_t s0 = P.star_ptr[nd], ns = P.star_ptr[nd + 1] - s0;
       w.assign(static_cast<std::size_t>(ns), Vector3d::Zero());
-      for (std::int32_t k = inc_ptr[nd]; k < inc_ptr[nd + 1]; ++k) {
-        const std::int32_t t = inc_tet[k];
+      for (std::int32_t k = P.inc_ptr[nd]; k < P.inc_ptr[nd + 1]; ++k) {
+        const std::int32_t t = P.inc_tet[k];
         const double s = rest_volume[t] / (4 * lumped[nd]);
-        for (int a = 0; a < 4; ++a) w[inc_local[k][a]] += s * (pol[t].R * grad_n[t][a]);
+        for (int a = 0; a < 4; ++a) w[P.inc_local[k][a]] += s * (pol[t].R * grad_n[t][a]);
       }
       const double cn = kappa * lumped[nd];
-      const StorageIndex* off = &node_offsets[node_off_ptr[nd]];
+      const StorageIndex* off = &P.node_offsets[P.node_off_ptr[nd]];
       for (std::int32_t i = 0; i < ns; ++i) {
         for (std::int32_t j = 0; j < ns; ++j) {
           for (int c = 0; c < 3; ++c) {
@@ -255,6 +269,99 @@ struct TetBody::Impl {
     }
   }
 };
+
+TetBody::Impl::Pattern TetBody::Impl::build_pattern() const {
+  Pattern R;
+  const std::int32_t n = this->n(), m = this->m();
+  // 1-ring (vertices sharing a tet, plus the vertex itself), sorted.
+  std::vector<std::vector<std::int32_t>> ring(n);
+  for (std::int32_t v = 0; v < n; ++v) ring[v].push_back(v);
+  for (const auto& tv : tets)
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b) ring[tv[a]].push_back(tv[b]);
+  for (auto& r : ring) {
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
+  }
+  // Column neighbours of the pattern: the 1-ring, or the union of the 1-rings of the 1-ring.
+  std::vector<std::vector<std::int32_t>> cols;
+  if (nodal) {
+    cols.resize(n);
+    for (std::int32_t v = 0; v < n; ++v) {
+      for (std::int32_t u : ring[v]) cols[v].insert(cols[v].end(), ring[u].begin(), ring[u].end());
+      std::sort(cols[v].begin(), cols[v].end());
+      cols[v].erase(std::unique(cols[v].begin(), cols[v].end()), cols[v].end());
+    }
+  }
+  const auto& nb = nodal ? cols : ring;
+  std::size_t nnz = 0;
+  for (const auto& r : nb) nnz += 9 * r.size();
+  if (nnz > static_cast<std::size_t>(std::numeric_limits<StorageIndex>::max()))
+    throw InputError(fmt::format("body mesh: stiffness would have {} entries, too many", nnz));
+  {
+    Eigen::SparseMatrix<double> P(3 * n, 3 * n);
+    P.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+    StorageIndex* outer = P.outerIndexPtr();
+    StorageIndex* inner = P.innerIndexPtr();
+    StorageIndex pos = 0;
+    for (std::int32_t v = 0; v < n; ++v)
+      for (int c = 0; c < 3; ++c) {
+        outer[3 * v + c] = pos;
+        for (std::int32_t u : nb[v])
+          for (int r = 0; r < 3; ++r) inner[pos++] = 3 * u + r;
+      }
+    outer[3 * n] = pos;
+    std::fill(P.valuePtr(), P.valuePtr() + nnz, 0.0);
+    R.pattern = std::move(P);
+  }
+  // Offset of entry (row 3u, column 3v + c).
+  auto offset = [&](std::int32_t u, std::int32_t v, int c) {
+    const auto& r = nb[v];
+    const auto it = std::lower_bound(r.begin(), r.end(), u);
+    return static_cast<StorageIndex>(R.pattern.outerIndexPtr()[3 * v + c] + 3 * (it - r.begin()));
+  };
+  R.tet_offsets.resize(static_cast<std::size_t>(m) * 48);
+  for (std::int32_t t = 0; t < m; ++t)
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b)
+        for (int c = 0; c < 3; ++c)
+          R.tet_offsets[((static_cast<std::size_t>(t) * 4 + a) * 4 + b) * 3 + c] = offset(tets[t][a], tets[t][b], c);
+
+  if (nodal) {
+    R.star_ptr.assign(1, 0);
+    for (std::int32_t v = 0; v < n; ++v) {
+      R.star.insert(R.star.end(), ring[v].begin(), ring[v].end());
+      R.star_ptr.push_back(static_cast<std::int32_t>(R.star.size()));
+    }
+    std::vector<std::int32_t> count(n + 1, 0);
+    for (const auto& tv : tets)
+      for (int a = 0; a < 4; ++a) ++count[tv[a] + 1];
+    for (std::int32_t v = 0; v < n; ++v) count[v + 1] += count[v];
+    R.inc_ptr = count;
+    R.inc_tet.resize(static_cast<std::size_t>(m) * 4);
+    R.inc_local.resize(static_cast<std::size_t>(m) * 4);
+    std::vector<std::int32_t> fill(count.begin(), count.end() - 1);
+    for (std::int32_t t = 0; t < m; ++t)
+      for (int b = 0; b < 4; ++b) {
+        const std::int32_t nd = tets[t][b];
+        const std::int32_t k = fill[nd]++;
+        R.inc_tet[k] = t;
+        for (int a = 0; a < 4; ++a) {
+          const auto first = R.star.begin() + R.star_ptr[nd], last = R.star.begin() + R.star_ptr[nd + 1];
+          R.inc_local[k][a] = static_cast<std::int32_t>(std::lower_bound(first, last, tets[t][a]) - first);
+        }
+      }
+    R.node_off_ptr.assign(1, 0);
+    for (std::int32_t nd = 0; nd < n; ++nd) {
+      const std::int32_t s0 = R.star_ptr[nd], ns = R.star_ptr[nd + 1] - s0;
+      for (std::int32_t i = 0; i < ns; ++i)
+        for (std::int32_t j = 0; j < ns; ++j)
+          for (int c = 0; c < 3; ++c) R.node_offsets.push_back(offset(R.star[s0 + i], R.star[s0 + j], c));
+      R.node_off_ptr.push_back(static_cast<std::int64_t>(R.node_offsets.size()));
+    }
+  }
+  return R;
+}
 
 TetBody::TetBody(std::vector<Eigen::Vector3d> rest_vertices, std::vector<std::array<std::int32_t, 4>> tetrahedra,
                  const BodyMaterial& material) {
@@ -309,93 +416,6 @@ TetBody::TetBody(std::vector<Eigen::Vector3d> rest_vertices, std::vector<std::ar
     for (int a = 0; a < 4; ++a) I.lumped[v[a]] += I.rest_volume[t] / 4;
   }
 
-  // 1-ring (vertices sharing a tet, plus the vertex itself), sorted.
-  std::vector<std::vector<std::int32_t>> ring(n);
-  for (std::int32_t v = 0; v < n; ++v) ring[v].push_back(v);
-  for (const auto& tv : I.tets)
-    for (int a = 0; a < 4; ++a)
-      for (int b = 0; b < 4; ++b) ring[tv[a]].push_back(tv[b]);
-  for (auto& r : ring) {
-    std::sort(r.begin(), r.end());
-    r.erase(std::unique(r.begin(), r.end()), r.end());
-  }
-  // Column neighbours of the pattern: the 1-ring, or the union of the 1-rings of the 1-ring.
-  std::vector<std::vector<std::int32_t>> cols;
-  if (I.nodal) {
-    cols.resize(n);
-    for (std::int32_t v = 0; v < n; ++v) {
-      for (std::int32_t u : ring[v]) cols[v].insert(cols[v].end(), ring[u].begin(), ring[u].end());
-      std::sort(cols[v].begin(), cols[v].end());
-      cols[v].erase(std::unique(cols[v].begin(), cols[v].end()), cols[v].end());
-    }
-  }
-  const auto& nb = I.nodal ? cols : ring;
-  std::size_t nnz = 0;
-  for (const auto& r : nb) nnz += 9 * r.size();
-  if (nnz > static_cast<std::size_t>(std::numeric_limits<StorageIndex>::max()))
-    throw InputError(fmt::format("body mesh: stiffness would have {} entries, too many", nnz));
-  {
-    Eigen::SparseMatrix<double> P(3 * n, 3 * n);
-    P.resizeNonZeros(static_cast<Eigen::Index>(nnz));
-    StorageIndex* outer = P.outerIndexPtr();
-    StorageIndex* inner = P.innerIndexPtr();
-    StorageIndex pos = 0;
-    for (std::int32_t v = 0; v < n; ++v)
-      for (int c = 0; c < 3; ++c) {
-        outer[3 * v + c] = pos;
-        for (std::int32_t u : nb[v])
-          for (int r = 0; r < 3; ++r) inner[pos++] = 3 * u + r;
-      }
-    outer[3 * n] = pos;
-    std::fill(P.valuePtr(), P.valuePtr() + nnz, 0.0);
-    I.pattern = std::move(P);
-  }
-  // Offset of entry (row 3u, column 3v + c).
-  auto offset = [&](std::int32_t u, std::int32_t v, int c) {
-    const auto& r = nb[v];
-    const auto it = std::lower_bound(r.begin(), r.end(), u);
-    return static_cast<StorageIndex>(I.pattern.outerIndexPtr()[3 * v + c] + 3 * (it - r.begin()));
-  };
-  I.tet_offsets.resize(static_cast<std::size_t>(m) * 48);
-  for (std::int32_t t = 0; t < m; ++t)
-    for (int a = 0; a < 4; ++a)
-      for (int b = 0; b < 4; ++b)
-        for (int c = 0; c < 3; ++c)
-          I.tet_offsets[((static_cast<std::size_t>(t) * 4 + a) * 4 + b) * 3 + c] = offset(I.tets[t][a], I.tets[t][b], c);
-
-  if (I.nodal) {
-    I.star_ptr.assign(1, 0);
-    for (std::int32_t v = 0; v < n; ++v) {
-      I.star.insert(I.star.end(), ring[v].begin(), ring[v].end());
-      I.star_ptr.push_back(static_cast<std::int32_t>(I.star.size()));
-    }
-    std::vector<std::int32_t> count(n + 1, 0);
-    for (const auto& tv : I.tets)
-      for (int a = 0; a < 4; ++a) ++count[tv[a] + 1];
-    for (std::int32_t v = 0; v < n; ++v) count[v + 1] += count[v];
-    I.inc_ptr = count;
-    I.inc_tet.resize(static_cast<std::size_t>(m) * 4);
-    I.inc_local.resize(static_cast<std::size_t>(m) * 4);
-    std::vector<std::int32_t> fill(count.begin(), count.end() - 1);
-    for (std::int32_t t = 0; t < m; ++t)
-      for (int b = 0; b < 4; ++b) {
-        const std::int32_t nd = I.tets[t][b];
-        const std::int32_t k = fill[nd]++;
-        I.inc_tet[k] = t;
-        for (int a = 0; a < 4; ++a) {
-          const auto first = I.star.begin() + I.star_ptr[nd], last = I.star.begin() + I.star_ptr[nd + 1];
-          I.inc_local[k][a] = static_cast<std::int32_t>(std::lower_bound(first, last, I.tets[t][a]) - first);
-        }
-      }
-    I.node_off_ptr.assign(1, 0);
-    for (std::int32_t nd = 0; nd < n; ++nd) {
-      const std::int32_t s0 = I.star_ptr[nd], ns = I.star_ptr[nd + 1] - s0;
-      for (std::int32_t i = 0; i < ns; ++i)
-        for (std::int32_t j = 0; j < ns; ++j)
-          for (int c = 0; c < 3; ++c) I.node_offsets.push_back(offset(I.star[s0 + i], I.star[s0 + j], c));
-      I.node_off_ptr.push_back(static_cast<std::int64_t>(I.node_offsets.size()));
-    }
-  }
   impl_ = std::move(impl);
 }
 

@@ -205,23 +205,24 @@ TEST(SparseCholesky, ASavedBodyFactorLoadsBackAndSolvesBitForBit) {
   X << x, x.reverse(), Eigen::VectorXd::Ones(A.rows());
   {
     SparseCholesky loaded(SparseCholesky::Kind::body);
-    ASSERT_TRUE(loaded.load(file, key, A));
+    ASSERT_TRUE(loaded.load(file, key, A.rows()));
     EXPECT_EQ(loaded.solve(x), made.solve(x));  // bit for bit
     EXPECT_EQ(loaded.solve(X), made.solve(X));
     EXPECT_EQ(loaded.factorizations(), 0);
-    // A refactorization of the same pattern reuses the loaded analysis.
+    // A refactorization analyzes the matrix (the loaded factor does not name its pattern).
     Eigen::SparseMatrix<double> A2 = A;
     A2 *= 2.0;
     loaded.factorize(A2, "body");
     made.factorize(A2, "body");
-    EXPECT_EQ(loaded.analyses(), 0);
+    EXPECT_EQ(loaded.analyses(), 1);
     EXPECT_LT((loaded.solve(x) - made.solve(x)).norm(), 1e-12 * made.solve(x).norm());
   }
   SparseCholesky fresh(SparseCholesky::Kind::body);
-  EXPECT_FALSE(fresh.load(file, other, A));                         // another key
-  EXPECT_FALSE(fresh.load(fs::path(file).concat(".none"), key, A));  // no file
+  EXPECT_FALSE(fresh.load(file, other, A.rows()));                         // another key
+  EXPECT_FALSE(fresh.load(fs::path(file).concat(".none"), key, A.rows()));  // no file
+  EXPECT_FALSE(fresh.load(file, key, A.rows() + 3));                        // another size
   fs::resize_file(file, fs::file_size(file) - 8);                     // damaged
-  EXPECT_FALSE(fresh.load(file, key, A));
+  EXPECT_FALSE(fresh.load(file, key, A.rows()));
   fs::remove(file);
 }
 
