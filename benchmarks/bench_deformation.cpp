@@ -429,6 +429,7 @@ int main(int argc, char** argv) {
   filogen::enable_huge_pages(argv);  // as the modules run (common/huge_pages.h)
   int frames = 6;
   bool quick = false, keep = false;  // --keep: leave the pipeline's files in the temporary folder
+  bool speed_only = false;           // --speed-only: the DM wall times, no convergence tables
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--frames" && i + 1 < argc) {
@@ -437,8 +438,10 @@ int main(int argc, char** argv) {
       quick = true;
     } else if (a == "--keep") {
       keep = true;
+    } else if (a == "--speed-only") {
+      speed_only = true;
     } else {
-      std::fprintf(stderr, "usage: filogen-bench-deformation [--frames N] [--quick] [--keep]\n");
+      std::fprintf(stderr, "usage: filogen-bench-deformation [--frames N] [--quick] [--speed-only] [--keep]\n");
       return 2;
     }
   }
@@ -470,20 +473,22 @@ int main(int argc, char** argv) {
     fs::create_directories(p.dir);
     p.params = resolved_params(fs::path(FILOGEN_SOURCE_DIR) / preset.file, p.dir);
     p.init();
-    double total = 0.0, worst = 0.0;
-    for (int n = 1; n <= frames; ++n) {
-      const double t = p.step(n);
-      total += t;
-      worst = std::max(worst, t);
-    }
-    const double mean = total / frames;
-    std::printf("  %-18s mean %.3f s/frame (worst %.3f s) = %.0fx faster than Table II's %.0f s\n", preset.name, mean,
-                worst, preset.table_ii_s / mean, preset.table_ii_s);
+    std::vector<double> times;
+    for (int n = 1; n <= frames; ++n) times.push_back(p.step(n));
+    double total = 0.0;
+    for (double t : times) total += t;
+    const double mean = total / frames, first = times.front();
+    std::sort(times.begin(), times.end());
+    const double median = times[times.size() / 2], worst = times.back();
+    // The first step also factorizes the body's rest-state matrix for the run (per_run), once.
+    std::printf("  %-18s mean %.3f s/frame (median %.3f s, worst %.3f s, the first step %.3f s) = %.0fx faster than "
+                "Table II's %.0f s\n",
+                preset.name, mean, median, worst, first, preset.table_ii_s / mean, preset.table_ii_s);
     pipelines.push_back(p);
   }
   std::fflush(stdout);
 
-  for (std::size_t k = 0; k < pipelines.size(); ++k) {
+  for (std::size_t k = 0; k < (speed_only ? 0 : pipelines.size()); ++k) {
     const Pipeline& pl = pipelines[k];
     const Params params = load_params(pl.params);
     // The last step of the pipeline: the body has turned and moved away from its rest state.
