@@ -254,12 +254,14 @@ void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eige
     g.segment<6>(6 * e.a) += ge.head<6>();
     g.segment<6>(6 * e.b) += ge.tail<6>();
     Eigen::Matrix<double, 12, 12> Ke = G.transpose() * Kn * G;
-    // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian.
+    // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian. d
+    // depends on the positions only through the chord x_b − x_a, so ∂/∂x_a = −∂/∂x_b of
+    // anything and the x_a columns are the negated x_b ones: 9 differences, not 12.
     BeamElement local_e = e;
     local_e.a = 0;
     local_e.b = 1;
     Eigen::Matrix<double, 12, 12> Kg;
-    for (int j = 0; j < 12; ++j) {
+    for (int j = 3; j < 12; ++j) {
       local.position[0] = s.position[static_cast<std::size_t>(e.a)];
       local.position[1] = s.position[static_cast<std::size_t>(e.b)];
       local.rotation[0] = s.rotation[static_cast<std::size_t>(e.a)];
@@ -275,6 +277,7 @@ void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eige
       element_kinematics(local_e, local, d_step, &G_step);
       Kg.col(j) = (G_step - G).transpose() * fl / eps;
     }
+    Kg.leftCols<3>() = -Kg.middleCols<3>(6);
     Ke += 0.5 * (Kg + Kg.transpose());
     // Keep the element's tangent positive semi-definite (projected Newton): clamp negative
     // eigenvalues, which the geometric part brings in under compression and large moments.

@@ -62,9 +62,9 @@ Matrix3d cofactor(const Matrix3d& X) {
 
 /// For det F > 0 the polar rotation is unique; Higham's Newton iteration X ← ½(γX + X⁻ᵀ/γ) with
 /// determinant scaling γ = |det X|^(−1/3) converges quadratically and is ~5× cheaper than the SVD.
-/// The scaling only speeds up the first iterations; once an iteration changes X by less than
-/// 1e-2, γ = 1 (Higham 1986 §3; a cube root less per iteration, for the ~86 K decompositions of
-/// a frame). Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
+/// The scaling only speeds up the iterations far from a rotation: it is used while det X differs
+/// from 1 by 1e-2 or more at the start and while an iteration changes X by 1e-2 or more
+/// (Higham 1986 §3; a cube root less per iteration, for the ~86 K decompositions of a frame). Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
 Polar polar_decomposition(const Matrix3d& F) {
   const Matrix3d C0 = cofactor(F);
   const double det0 = F.col(0).dot(C0.col(0));
@@ -72,7 +72,7 @@ Polar polar_decomposition(const Matrix3d& F) {
   Matrix3d X = F;
   Matrix3d C = C0;
   double det = det0;
-  bool scaled = true;
+  bool scaled = std::abs(det0 - 1) >= 1e-2;  // the scaling only helps far from a rotation
   for (int it = 0; it < 30; ++it) {
     const double gamma = scaled ? 1 / std::cbrt(det) : 1.0;
     const Matrix3d Xn = 0.5 * (gamma * X + C / (gamma * det));
