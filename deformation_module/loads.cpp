@@ -8,7 +8,6 @@
 #include <map>
 #include <sstream>
 
-#include "common/tet_boundary.h"
 
 #include "common/error.h"
 #include "common/rng.h"
@@ -31,7 +30,7 @@ Eigen::Vector3d volume_centroid(const TetBody& body, const Eigen::VectorXd& x) {
 
 BodySurface body_surface(const TetBody& body) {
   BodySurface s;
-  s.faces = boundary_faces(body.tetrahedra());
+  s.faces = body.boundary_faces();
   std::vector<char> on(body.vertex_count(), 0);
   for (const auto& f : s.faces)
     for (auto v : f) on[v] = 1;

@@ -16,6 +16,7 @@
 
 #include "common/error.h"
 #include "common/parallel.h"
+#include "common/tet_boundary.h"
 
 namespace filogen::deformation {
 
@@ -135,6 +136,8 @@ struct TetBody::Impl {
     std::vector<std::int64_t> node_off_ptr;
     std::vector<StorageIndex> node_offsets;
   };
+  mutable std::once_flag boundary_once;
+  mutable std::vector<std::array<std::int32_t, 3>> boundary;
   mutable std::once_flag pattern_once;
   mutable Pattern lazy_pattern;
   const Pattern& stiffness_pattern() const {
@@ -424,6 +427,11 @@ std::int32_t TetBody::tetrahedron_count() const { return impl_->m(); }
 const std::vector<Eigen::Vector3d>& TetBody::rest_vertices() const { return impl_->rest; }
 const std::vector<std::array<std::int32_t, 4>>& TetBody::tetrahedra() const { return impl_->tets; }
 const std::vector<double>& TetBody::lumped_volume_um3() const { return impl_->lumped; }
+const std::vector<std::array<std::int32_t, 3>>& TetBody::boundary_faces() const {
+  const Impl& I = *impl_;
+  std::call_once(I.boundary_once, [&I] { I.boundary = filogen::boundary_faces(I.tets); });
+  return I.boundary;
+}
 const BodyMaterial& TetBody::material() const { return impl_->material; }
 
 Eigen::VectorXd TetBody::rest_positions() const {

@@ -73,6 +73,9 @@ class TetBody {
   std::int32_t tetrahedron_count() const;
   const std::vector<Eigen::Vector3d>& rest_vertices() const;
   const std::vector<std::array<std::int32_t, 4>>& tetrahedra() const;
+  /// The boundary triangles (common/tet_boundary.h boundary_faces), found on the first call and
+  /// kept: every copy of this body shares them.
+  const std::vector<std::array<std::int32_t, 3>>& boundary_faces() const;
   Eigen::VectorXd rest_positions() const;  ///< stacked, 3n
 
   /// Corotated linear energy E(x) = Σ_τ V_τ [μ‖F − R‖² + λ/2 tr²(RᵀF − I)] with F = R S the polar
