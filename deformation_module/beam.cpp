@@ -237,62 +237,88 @@ void BeamTree::internal_forces(const BeamState& s, Eigen::VectorXd& g) const {
 }
 
 void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const {
-  g.setZero(dof());
-  K = pattern_;
-  double* values = K.valuePtr();
+  std::vector<ElementTangent> tangents(elements_.size());
+  for (std::size_t k = 0; k < elements_.size(); ++k) element_tangent(k, s, tangents[k]);
+  assemble(tangents, g, K);
+}
+
+void BeamTree::element_tangent(std::size_t k, const BeamState& s, ElementTangent& out) const {
   Eigen::Matrix<double, 7, 1> d, d_step;
   Eigen::Matrix<double, 7, 12> G, G_step;
   BeamState local;  // the element's two nodes, perturbed one DoF at a time
   local.position.resize(2);
   local.rotation.resize(2);
+  const auto& e = elements_[k];
+  element_kinematics(e, s, d, &G);
+  const Eigen::Matrix<double, 7, 7> Kn = natural_stiffness(e, material_);
+  const Eigen::Matrix<double, 7, 1> fl = Kn * d;
+  out.g = G.transpose() * fl;
+  Eigen::Matrix<double, 12, 12>& Ke = out.K;
+  Ke = G.transpose() * Kn * G;
+  // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian. d
+  // depends on the positions only through the chord x_b − x_a, so ∂/∂x_a = −∂/∂x_b of
+  // anything and the x_a columns are the negated x_b ones: 9 differences, not 12.
+  BeamElement local_e = e;
+  local_e.a = 0;
+  local_e.b = 1;
+  Eigen::Matrix<double, 12, 12> Kg;
+  for (int j = 3; j < 12; ++j) {
+    local.position[0] = s.position[static_cast<std::size_t>(e.a)];
+    local.position[1] = s.position[static_cast<std::size_t>(e.b)];
+    local.rotation[0] = s.rotation[static_cast<std::size_t>(e.a)];
+    local.rotation[1] = s.rotation[static_cast<std::size_t>(e.b)];
+    const int node = j < 6 ? 0 : 1, c = j % 6;
+    const double eps = kGeometricStep * (c < 3 ? e.rest_length_um : 1.0);
+    if (c < 3) {
+      local.position[static_cast<std::size_t>(node)](c) += eps;
+    } else {
+      local.rotation[static_cast<std::size_t>(node)] =
+          exp_map(eps * Eigen::Vector3d::Unit(c - 3)) * local.rotation[static_cast<std::size_t>(node)];
+    }
+    element_kinematics(local_e, local, d_step, &G_step);
+    Kg.col(j) = (G_step - G).transpose() * fl / eps;
+  }
+  Kg.leftCols<3>() = -Kg.middleCols<3>(6);
+  Ke += 0.5 * (Kg + Kg.transpose());
+  // Keep the element's tangent positive semi-definite (projected Newton): negative eigenvalues,
+  // which the geometric part brings in under compression and large moments, are replaced by
+  // their absolute values. Translating the whole element changes no d (the x_a rows and columns
+  // of Ke are exactly the negated x_b ones), so Ke = Eᵀ M E with E the orthonormal rows
+  // ((x_b − x_a)/√2, θ_a, θ_b) and M its 9×9 block on (x_b, θ_a, θ_b), the x_b rows and columns
+  // scaled by √2: Ke and M have the same non-zero eigenvalues, and the projection works on M
+  // (a 9×9 eigen-decomposition costs ~40 % of a 12×12 one). A Cholesky attempt first: it is
+  // far cheaper and succeeds whenever M is already positive definite; the rigid rotations
+  // make M only semi-definite, hence the shift by a tiny multiple of its trace.
+  static constexpr int kFull[9] = {6, 7, 8, 3, 4, 5, 9, 10, 11};
+  const double w[9] = {M_SQRT2, M_SQRT2, M_SQRT2, 1, 1, 1, 1, 1, 1};
+  Eigen::Matrix<double, 9, 9> M;
+  for (int r = 0; r < 9; ++r)
+    for (int c = 0; c < 9; ++c) M(r, c) = w[r] * w[c] * Ke(kFull[r], kFull[c]);
+  const Eigen::Matrix<double, 9, 9> shifted = M + 1e-10 * M.trace() * Eigen::Matrix<double, 9, 9>::Identity();
+  if (Eigen::LLT<Eigen::Matrix<double, 9, 9>>(shifted).info() != Eigen::Success) {
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(M);
+    if (eig.eigenvalues().minCoeff() < 0.0) {
+      M = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose();
+      // Ke(i, j) = e_i e_j M(ρ_i, ρ_j): DoF i is row ρ_i of E with the coefficient e_i.
+      static constexpr int kReduced[12] = {0, 1, 2, 3, 4, 5, 0, 1, 2, 6, 7, 8};
+      const double e[12] = {-M_SQRT1_2, -M_SQRT1_2, -M_SQRT1_2, 1, 1, 1, M_SQRT1_2, M_SQRT1_2, M_SQRT1_2, 1, 1, 1};
+      for (int i = 0; i < 12; ++i)
+        for (int j = 0; j < 12; ++j) Ke(i, j) = e[i] * e[j] * M(kReduced[i], kReduced[j]);
+    }
+  }
+}
+
+void BeamTree::assemble(const std::vector<ElementTangent>& tangents, Eigen::VectorXd& g,
+                        Eigen::SparseMatrix<double>& K) const {
+  g.setZero(dof());
+  K = pattern_;
+  double* values = K.valuePtr();
   for (std::size_t k = 0; k < elements_.size(); ++k) {
     const auto& e = elements_[k];
-    element_kinematics(e, s, d, &G);
-    const Eigen::Matrix<double, 7, 7> Kn = natural_stiffness(e, material_);
-    const Eigen::Matrix<double, 7, 1> fl = Kn * d;
-    const Eigen::Matrix<double, 12, 1> ge = G.transpose() * fl;
-    g.segment<6>(6 * e.a) += ge.head<6>();
-    g.segment<6>(6 * e.b) += ge.tail<6>();
-    Eigen::Matrix<double, 12, 12> Ke = G.transpose() * Kn * G;
-    // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian. d
-    // depends on the positions only through the chord x_b − x_a, so ∂/∂x_a = −∂/∂x_b of
-    // anything and the x_a columns are the negated x_b ones: 9 differences, not 12.
-    BeamElement local_e = e;
-    local_e.a = 0;
-    local_e.b = 1;
-    Eigen::Matrix<double, 12, 12> Kg;
-    for (int j = 3; j < 12; ++j) {
-      local.position[0] = s.position[static_cast<std::size_t>(e.a)];
-      local.position[1] = s.position[static_cast<std::size_t>(e.b)];
-      local.rotation[0] = s.rotation[static_cast<std::size_t>(e.a)];
-      local.rotation[1] = s.rotation[static_cast<std::size_t>(e.b)];
-      const int node = j < 6 ? 0 : 1, c = j % 6;
-      const double eps = kGeometricStep * (c < 3 ? e.rest_length_um : 1.0);
-      if (c < 3) {
-        local.position[static_cast<std::size_t>(node)](c) += eps;
-      } else {
-        local.rotation[static_cast<std::size_t>(node)] =
-            exp_map(eps * Eigen::Vector3d::Unit(c - 3)) * local.rotation[static_cast<std::size_t>(node)];
-      }
-      element_kinematics(local_e, local, d_step, &G_step);
-      Kg.col(j) = (G_step - G).transpose() * fl / eps;
-    }
-    Kg.leftCols<3>() = -Kg.middleCols<3>(6);
-    Ke += 0.5 * (Kg + Kg.transpose());
-    // Keep the element's tangent positive semi-definite (projected Newton): clamp negative
-    // eigenvalues, which the geometric part brings in under compression and large moments.
-    // (A Cholesky attempt first: it is 20× cheaper than the eigen-decomposition and succeeds
-    // whenever the tangent is already positive definite. Rigid modes make Ke only
-    // semi-definite, hence the shift by a tiny multiple of its trace.)
-    const Eigen::Matrix<double, 12, 12> shifted =
-        Ke + 1e-10 * Ke.trace() * Eigen::Matrix<double, 12, 12>::Identity();
-    if (Eigen::LLT<Eigen::Matrix<double, 12, 12>>(shifted).info() != Eigen::Success) {
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eig(Ke);
-      if (eig.eigenvalues().minCoeff() < 0.0)
-        Ke = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose();
-    }
+    g.segment<6>(6 * e.a) += tangents[k].g.head<6>();
+    g.segment<6>(6 * e.b) += tangents[k].g.tail<6>();
     for (int i = 0; i < 12; ++i)
-      for (int j = 0; j < 12; ++j) values[slots_[k][12 * i + j]] += Ke(i, j);
+      for (int j = 0; j < 12; ++j) values[slots_[k][12 * i + j]] += tangents[k].K(i, j);
   }
 }
 

@@ -89,8 +89,19 @@ class BeamTree {
   /// g = ∂E/∂q (size 6n).
   void internal_forces(const BeamState& s, Eigen::VectorXd& g) const;
   /// g and the element-wise PSD-projected exact stiffness (6n × 6n, full symmetric, fixed
-  /// pattern), see the file comment.
+  /// pattern), see the file comment: element_tangent for every element, then assemble.
   void forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const;
+  /// One element's share of forces_and_stiffness: its gradient and its PSD-projected stiffness
+  /// in the element's DoFs (x_a, θ_a, x_b, θ_b).
+  struct ElementTangent {
+    Eigen::Matrix<double, 12, 1> g;
+    Eigen::Matrix<double, 12, 12> K;
+  };
+  /// The tangent of element `k` at state s. Elements are independent: they may be computed on
+  /// any threads, in any order.
+  void element_tangent(std::size_t k, const BeamState& s, ElementTangent& out) const;
+  /// g and K (as forces_and_stiffness) from the tangents of all elements, added in element order.
+  void assemble(const std::vector<ElementTangent>& tangents, Eigen::VectorXd& g, Eigen::SparseMatrix<double>& K) const;
   /// The exact Hessian of the energy by central differences of the exact gradient (12 gradient
   /// evaluations per element; for tests and static reference solutions, not for time stepping).
   void exact_stiffness(const BeamState& s, Eigen::SparseMatrix<double>& K) const;

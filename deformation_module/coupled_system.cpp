@@ -362,14 +362,27 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
   const std::size_t m = s.filopodia.size();
   std::vector<Eigen::VectorXd> dq(m);
-  // Each filopodium is a system of its own (its own factorization): on all threads.
+  // The element tangents of all filopodia on all threads (elements are independent; a
+  // filopodium per work item left a thread idle behind the longest one), then each filopodium,
+  // a system of its own with its own factorization, on all threads.
+  std::vector<std::vector<BeamTree::ElementTangent>> tangents(m);
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> elements;  // (filopodium, element)
+  for (std::size_t k = 0; k < m; ++k) {
+    tangents[k].resize(s.filopodia[k].tree.elements().size());
+    for (std::size_t e = 0; e < tangents[k].size(); ++e)
+      elements.emplace_back(static_cast<std::uint32_t>(k), static_cast<std::uint32_t>(e));
+  }
+  parallel_for(static_cast<std::int64_t>(elements.size()), s.threads, [&](std::int64_t i) {
+    const auto [k, e] = elements[static_cast<std::size_t>(i)];
+    s.filopodia[k].tree.element_tangent(e, s.filopodia[k].state, tangents[k][e]);
+  });
   parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
     const auto k = static_cast<std::size_t>(i);
     FilopodiumBody& f = s.filopodia[k];
     LinearizedObject t;
     t.mass = s.tree_mass[k];
     t.drag = s.tree_drag[k];
-    f.tree.forces_and_stiffness(f.state, t.g, t.K);
+    f.tree.assemble(tangents[k], t.g, t.K);
     t.f = f.external;
     Eigen::SparseMatrix<double> At;
     Eigen::VectorXd bt;
