@@ -4,12 +4,13 @@
 // h against a fine reference (issue #4, item 10). Not a test: it prints figures.
 //
 // Each preset runs the real pipeline in-process (filogen-geometry --init, filogen-deformation
-// --init, then geometry + deformation steps) in a temporary folder; the deformation step's
-// run() is timed (HDF5 reading and writing included, process start-up excluded).
+// --init, then geometry + deformation steps, by default the 29 of the presets' 30-frame
+// sequences) in a temporary folder; the deformation step's run() is timed (HDF5 reading and
+// writing included, process start-up excluded).
 //
 // Convergence tables, per preset:
-// * internal step h: step 1 of that pipeline (load_step_problem on its step-0 deformation.h5 and
-//   step-1 geometry.h5) re-simulated with advance() at several h and both body factorization
+// * internal step h: step 6 of that pipeline (load_step_problem on its step-5 deformation.h5 and
+//   step-6 geometry.h5) re-simulated with advance() at several h and both body factorization
 //   policies, against h = 0.05 s with a fresh factorization every internal step; errors over
 //   the filopodium tree nodes (tree_node_states) and the body vertices after ΔT.
 // * body mesh size: the preset's star body (same shape stream as geometry --init) meshed at
@@ -427,7 +428,9 @@ void mesh_size_table(const Params& p, const StepProblem& problem, std::vector<do
 
 int main(int argc, char** argv) {
   filogen::enable_huge_pages(argv);  // as the modules run (common/huge_pages.h)
-  int frames = 6;
+  // The presets' sequences have 30 frames (T_lim 580 s, ΔT 20 s): Table II's averages are over
+  // such a sequence, so the one-off factorization of the first step is spread over 29 steps.
+  int frames = 29;
   bool quick = false, keep = false;  // --keep: leave the pipeline's files in the temporary folder
   bool speed_only = false;           // --speed-only: the DM wall times, no convergence tables
   for (int i = 1; i < argc; ++i) {
@@ -446,6 +449,7 @@ int main(int argc, char** argv) {
     }
   }
   if (quick) frames = std::min(frames, 2);
+  const int table_step = std::min(frames, 6);  // the convergence tables re-simulate this step
   std::printf("load average at start (1, 5, 15 min): %s; wall times include waiting for other programs, cpu times "
               "are this process's user + system time over all threads; table rows: best of %d runs\n",
               load_average().c_str(), quick ? 1 : 2);
@@ -491,15 +495,15 @@ int main(int argc, char** argv) {
   for (std::size_t k = 0; k < (speed_only ? 0 : pipelines.size()); ++k) {
     const Pipeline& pl = pipelines[k];
     const Params params = load_params(pl.params);
-    // The last step of the pipeline: the body has turned and moved away from its rest state.
-    const h5::Reader geometry(pl.file(frames, "geometry.h5"), FileKind::geometry);
-    const h5::Reader previous(pl.file(frames - 1, "deformation.h5"), FileKind::deformation);
-    StepProblem problem = load_step_problem(params, geometry, &previous, frames);
+    // Step 6 of the pipeline: the body has turned and moved away from its rest state.
+    const h5::Reader geometry(pl.file(table_step, "geometry.h5"), FileKind::geometry);
+    const h5::Reader previous(pl.file(table_step - 1, "deformation.h5"), FileKind::deformation);
+    StepProblem problem = load_step_problem(params, geometry, &previous, table_step);
     problem.settings.coupling.factor_cache_dir = pl.dir / "cache";
 
     std::printf("\nInternal step h, %s, step %d of the pipeline (ΔT = %g s, preset h = %g s, %s): wall time of "
                 "advance() and the error after ΔT against the reference, over filopodium tree nodes and body vertices\n",
-                presets[k].name, frames, global_step_s(problem.settings), params.deformation.internal_step_s,
+                presets[k].name, table_step, global_step_s(problem.settings), params.deformation.internal_step_s,
                 params.deformation.body_factorization.c_str());
     internal_step_table(problem, steps_s, reference_h_s, repeats);
     std::fflush(stdout);
