@@ -159,10 +159,10 @@ class CoupledSystem {
   /// out in one step, a fast turn). The indicators scale like h², so each next (or retried) step
   /// is sized for 0.8 of the limits, between ¼ and 4 times the last, never above the nominal h.
   /// At h = nominal/4096 a step is taken whatever the indicators (counted in forced_steps).
-  /// `first_step_s` > 0: the first internal step tried (at most the nominal h), e.g. twice the
-  /// first accepted step of the previous interval. After the tip forces change, filopodia relax
-  /// within r_K (stiffness-proportional damping) and the first step must be short; starting at
-  /// the nominal h, it was redone 4–6 times per frame on the presets.
+  /// `first_step_s` > 0: the first internal step tried (at most the nominal h), e.g. the first
+  /// accepted step of the previous interval. After the tip forces change, filopodia relax within
+  /// r_K (stiffness-proportional damping) and the first step must be short; starting at the
+  /// nominal h, it was redone 4–6 times per frame on the presets.
   IntegrationReport integrate(double duration_s, const LoadFunction& loads, Handle handle, double first_step_s = 0.0);
 
   /// The dynamic state, to take a step back (step-size control).

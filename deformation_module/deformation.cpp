@@ -334,7 +334,7 @@ StepProblem load_step_problem(const Params& p, const h5::Reader& geometry, const
     }
   problem.settings = step_settings(p);
   if (!init && previous_file->has("/integration/first_step_s"))
-    problem.settings.first_step_s = 2.0 * previous_file->read<double>("/integration/first_step_s").data.at(0);
+    problem.settings.first_step_s = previous_file->read<double>("/integration/first_step_s").data.at(0);
   if (!init) {
     const Trajectory trajectory(p.motion, seed, p.run.delta_t_s, static_cast<double>(step) * p.run.delta_t_s);
     StepLoads& loads = problem.loads;

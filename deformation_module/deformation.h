@@ -32,8 +32,8 @@ struct StepLoads {
 struct StepSettings {
   std::int64_t internal_steps = 1;  ///< ΔT / h rounded up, h shortened to divide ΔT
   CouplingSettings coupling;
-  /// The first internal step to try [s] (0: the nominal h): twice the previous step's first
-  /// accepted one (deformation.h5 /integration/first_step_s) when that file has it.
+  /// The first internal step to try [s] (0: the nominal h): the previous step's first accepted
+  /// one (deformation.h5 /integration/first_step_s) when that file has it.
   double first_step_s = 0.0;
 };
 StepSettings step_settings(const Params& p);
