@@ -13,6 +13,8 @@
 //   step-6 geometry.h5) re-simulated with advance() at several h and both body factorization
 //   policies, against h = 0.05 s with a fresh factorization every internal step; errors over
 //   the filopodium tree nodes (tree_node_states) and the body vertices after ΔT.
+// * beam element length: the same step with the filopodia discretized by beam elements of each
+//   length, against 0.0625 µm (errors over every tree node, the tips, the body vertices).
 // * body mesh size: the preset's star body (same shape stream as geometry --init) meshed at
 //   several sizes, body only, with step 1's loads (pressure field — a function of the rest
 //   position — and handle motion) at the preset's h; displacement compared at fixed material
@@ -254,6 +256,48 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
   }
 }
 
+// ---- beam element length ------------------------------------------------------------------
+
+/// The same step with the filopodia discretized by beam elements of each length (the preset's
+/// internal step and factorization), against the finest: errors over every tree node (the
+/// beam nodes and the nodes interpolated between them, filopodium_model.h), over the branch tips
+/// alone, and over the body vertices.
+void beam_length_table(const Params& params, const h5::Reader& geometry, const h5::Reader& previous, int step,
+                       const fs::path& cache_dir, const std::vector<double>& lengths_um, double reference_um,
+                       int repeats) {
+  auto problem_for = [&](double length_um) {
+    Params p = params;
+    p.deformation.beam_element_length_um = length_um;
+    StepProblem problem = load_step_problem(p, geometry, &previous, step);
+    problem.settings.coupling.factor_cache_dir = cache_dir;
+    return problem;
+  };
+  auto elements = [](const StepProblem& problem) {
+    std::size_t n = 0;
+    for (const auto& b : problem.beams) n += b.tree.elements().size();
+    return n;
+  };
+  const StepProblem ref_problem = problem_for(reference_um);
+  const Run ref = simulate(ref_problem, ref_problem.settings, 1);
+  const auto tips = tree_tips(ref_problem);
+  std::printf("  reference %g um: %zu beam elements, %.2f s wall, %lld internal steps; %zu tree nodes, %zu of them tips\n",
+              reference_um, elements(ref_problem), ref.wall_s, static_cast<long long>(ref.result.report.steps),
+              ref.nodes.size(), static_cast<std::size_t>(std::count(tips.begin(), tips.end(), true)));
+  std::printf("  %11s  %8s  %8s  %7s  %6s  %11s  %11s  %11s  %11s\n", "length [um]", "elements", "wall [s]", "cpu [s]",
+              "steps", "node max um", "node RMS um", "tip max um", "body max um");
+  for (double length : lengths_um) {
+    const StepProblem problem = problem_for(length);
+    const Run r = simulate(problem, problem.settings, repeats);
+    const Stats node = point_stats(r.nodes, ref.nodes);
+    double tip_max = 0.0;
+    for (std::size_t i = 0; i < tips.size(); ++i)
+      if (tips[i]) tip_max = std::max(tip_max, (r.nodes[i] - ref.nodes[i]).norm());
+    const Stats body = vertex_stats(r.result.x, ref.result.x);
+    std::printf("  %11g  %8zu  %8.3f  %7.3f  %6lld  %11.2e  %11.2e  %11.2e  %11.2e\n", length, elements(problem), r.wall_s,
+                r.cpu_s, static_cast<long long>(r.result.report.steps), node.max, node.rms, tip_max, body.max);
+  }
+}
+
 // ---- body mesh size -------------------------------------------------------------------------
 
 /// Finds the rest tetrahedron containing a point (uniform grid of tetrahedron bounding boxes).
@@ -457,6 +501,8 @@ int main(int argc, char** argv) {
   const double reference_h_s = quick ? 0.1 : 0.05;
   const std::vector<double> sizes_um = quick ? std::vector<double>{2.4, 1.2} : std::vector<double>{2.4, 1.8, 1.2, 0.9};
   const double reference_size_um = quick ? 0.9 : 0.6;
+  const std::vector<double> beam_lengths_um = quick ? std::vector<double>{0.5} : std::vector<double>{0.125, 0.25, 0.5, 1.0};
+  const double reference_beam_um = quick ? 0.25 : 0.0625;
   const int repeats = quick ? 1 : 2;  // timed runs per row (best kept); the references run once
 
   filogen::log::set_level(filogen::log::Level::warn);
@@ -506,6 +552,14 @@ int main(int argc, char** argv) {
                 presets[k].name, table_step, global_step_s(problem.settings), params.deformation.internal_step_s,
                 params.deformation.body_factorization.c_str());
     internal_step_table(problem, steps_s, reference_h_s, repeats);
+    std::fflush(stdout);
+
+    std::printf("\nBeam element length, %s, step %d of the pipeline (preset %g um, h = %g s, %s): wall time of "
+                "advance() and the error after ΔT against the finest length\n",
+                presets[k].name, table_step, params.deformation.beam_element_length_um,
+                params.deformation.internal_step_s, params.deformation.body_factorization.c_str());
+    beam_length_table(params, geometry, previous, table_step, pl.dir / "cache", beam_lengths_um, reference_beam_um,
+                      repeats);
     std::fflush(stdout);
 
     std::printf("\nBody mesh size, %s: the star body of geometry --init meshed at each size, body only (no "
