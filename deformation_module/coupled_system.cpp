@@ -7,8 +7,10 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 
 #include "common/build_id.h"
+#include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/sha256.h"
 #include "common/log.h"
@@ -108,9 +110,17 @@ struct CoupledSystem::Impl {
     Eigen::MatrixXd HcT, C;  // H_cᵀ and A_c⁻¹ H_cᵀ in the factor's frame, 3n × 6m
     Eigen::MatrixXd Wc;      // H_c A_c⁻¹ H_cᵀ in the factor's frame, 6m × 6m (made with C)
     bool has_compliance = false;
-    std::vector<Eigen::Matrix3d> base_rotation;  // base tetrahedra's rotations (factor's frame) for C
+    // Per base: the rotation (factor's frame) of its tetrahedron that its 6 columns of H_cᵀ and C
+    // were made at; whether they are the rest state's (per_run: cacheable, see rest_compliance).
+    std::vector<Eigen::Matrix3d> base_rotation;
+    std::vector<char> rest_block;
     bool rest_state = false;  // per_run: made at the rest state, kept across integrate() calls
+    std::string key;          // per_run with a cache folder: the factor's cache key ("": no files)
   };
+  /// per_run: the columns A_ref⁻¹ H_cᵀ of base k at the rest state (where the factor was made),
+  /// read from the cache folder when it holds them for this factor and this mapped point, else
+  /// solved (6 columns on their own, so the bits do not depend on the other bases) and saved.
+  Eigen::MatrixXd rest_compliance(const MappedBase& base, const Eigen::MatrixXd& HcT_rest) const;
   /// per_run: makes `factor` the rest-state factor, read from the cache folder when it holds the
   /// one of this exact matrix, else factorized (and saved there).
   void use_rest_factor(const Handle& handle);
@@ -178,6 +188,7 @@ void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
       bytes(handle.vertices);
       key = h.hex_digest();
       file = *settings.factor_cache_dir / fmt::format("body-factor-{}.bin", key.substr(0, 16));
+      factor.key = key;
     } else {
       log::warn("this program has no build ID (linked with --build-id=none): the body's rest-state factor is not cached");
     }
@@ -210,6 +221,43 @@ void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
   factor.h = settings.step_s;
   factor.x_ref = X;
   factor.has_compliance = false;
+}
+
+namespace {
+constexpr char kComplianceMagic[8] = {'F', 'G', 'C', 'O', 'M', 'P', '0', '1'};
+}  // namespace
+
+Eigen::MatrixXd CoupledSystem::Impl::rest_compliance(const MappedBase& base, const Eigen::MatrixXd& HcT_rest) const {
+  const Eigen::Index rows = HcT_rest.rows();
+  std::optional<std::filesystem::path> file;
+  std::string key;
+  if (!factor.key.empty() && settings.factor_cache_dir) {
+    Sha256 h;
+    h.update(fmt::format("rest compliance v1 | factor {} | tetrahedron {} | rows {} |", factor.key, base.tetrahedron, rows));
+    h.update(base.barycentric.data(), sizeof(base.barycentric));
+    key = h.hex_digest();
+    file = *settings.factor_cache_dir / fmt::format("compliance-{}.bin", key.substr(0, 16));
+    std::ifstream in(*file, std::ios::binary);
+    std::string head(sizeof(kComplianceMagic) + key.size(), '\0');
+    Eigen::MatrixXd C(rows, 6);
+    const auto bytes = static_cast<std::streamsize>(sizeof(double) * static_cast<std::size_t>(C.size()));
+    if (in && in.read(head.data(), static_cast<std::streamsize>(head.size())) &&
+        head == std::string(kComplianceMagic, sizeof(kComplianceMagic)) + key &&
+        in.read(reinterpret_cast<char*>(C.data()), bytes) && in.peek() == std::char_traits<char>::eof())
+      return C;
+  }
+  Eigen::MatrixXd C = factor.solver.solve(HcT_rest);
+  if (file) {
+    std::string out(kComplianceMagic, sizeof(kComplianceMagic));
+    out += key;
+    out.append(reinterpret_cast<const char*>(C.data()), sizeof(double) * static_cast<std::size_t>(C.size()));
+    try {
+      write_file_atomically(*file, out);
+    } catch (const std::exception& e) {
+      log::warn("a base's rest-state compliance is not cached: {}", e.what());
+    }
+  }
+  return C;
 }
 
 CoupledSystem::~CoupledSystem() = default;
@@ -397,14 +445,28 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     // ---- constraint violations after the free motion ----------------------------------------
     const Eigen::VectorXd x_free = s.x + h * (s.v + dv);
     Eigen::VectorXd delta(6 * m);
-    std::vector<Eigen::Matrix<double, 6, 12>> Hc(m);
-    bool need_compliance = !factor.has_compliance || factor.HcT.cols() != static_cast<Eigen::Index>(6 * m);
+    // A base's columns of H_cᵀ and C are made anew when its tetrahedron has turned by more than
+    // kComplianceRefreshRad (factor's frame) since they were made (H_c turns with its
+    // tetrahedron). Reusing the rest-state factor (per_run), a base whose tetrahedron is within
+    // that angle of its rest orientation takes the rest state's columns, which stay the same for
+    // the whole run and are kept in the cache folder (rest_compliance).
+    if (!factor.has_compliance || factor.HcT.cols() != static_cast<Eigen::Index>(6 * m)) {
+      factor.HcT = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(s.x.size()), static_cast<Eigen::Index>(6 * m));
+      factor.C.resize(factor.HcT.rows(), factor.HcT.cols());
+      factor.base_rotation.assign(m, Eigen::Matrix3d::Identity());
+      factor.rest_block.assign(m, 0);
+    }
+    std::vector<std::size_t> stale_rest, stale_current;
     std::vector<Eigen::Matrix3d> base_rotation(m);
     for (std::size_t k = 0; k < m; ++k) {
       base_rotation[k] = Rg.transpose() * body.rotation(x_free, s.filopodia[k].base.tetrahedron);
-      if (!need_compliance &&
-          log_map(base_rotation[k] * factor.base_rotation[k].transpose()).norm() > kComplianceRefreshRad)
-        need_compliance = true;
+      if (factor.has_compliance &&
+          log_map(base_rotation[k] * factor.base_rotation[k].transpose()).norm() <= kComplianceRefreshRad)
+        continue;
+      if (factor.rest_state && log_map(base_rotation[k]).norm() <= kComplianceRefreshRad)
+        stale_rest.push_back(k);
+      else
+        stale_current.push_back(k);
     }
     for (std::size_t k = 0; k < m; ++k) {
       const FilopodiumBody& f = s.filopodia[k];
@@ -417,32 +479,49 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
       delta.segment<6>(6 * k) = violation(f.base.position(body, x_free), f.base.rotation(body, x_free), q0,
                                           f.state.rotation[b0]);
       delta.segment<3>(6 * k + 3) -= h * v0.tail<3>();
-      if (need_compliance) Hc[k] = base_jacobian(body, x_free, f.base);
     }
     // ---- compliance W = h² (H_c A_c⁻¹ H_cᵀ + H_φ A_φ⁻¹ H_φᵀ) --------------------------------------
-    // With a reused factorization, H_c and A_c⁻¹ H_cᵀ are kept while no base tetrahedron has
-    // turned by more than kComplianceRefreshRad (H_c turns with its tetrahedron): W and the
-    // correction stay consistent with the step taken; what the mapping changed meanwhile shows
-    // as violation at the next step, which removes it (a contraction by ≈ the angle).
-    if (need_compliance) {
-      const int n3 = static_cast<int>(s.x.size());
-      // H_cᵀ in the factor's frame: rows (body DoFs) by R_gᵀ, the 6 constraint components by R_g.
-      factor.HcT = Eigen::MatrixXd::Zero(n3, 6 * m);
-      for (std::size_t k = 0; k < m; ++k) {
+    // With a reused factorization the kept columns stay consistent with the step taken; what the
+    // mapping changed meanwhile shows as violation at the next step, which removes it (a
+    // contraction by ≈ the angle).
+    if (!stale_rest.empty() || !stale_current.empty()) {
+      // H_cᵀ of base k in the factor's frame from H_c at positions `at` in the world frame: rows
+      // (body DoFs) by R_gᵀ, the 6 constraint components by R_g.
+      auto set_columns = [&](std::size_t k, const Eigen::Matrix<double, 6, 12>& H, const Eigen::Matrix3d& R) {
+        factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k)).setZero();
         const auto& t = body.tetrahedra()[s.filopodia[k].base.tetrahedron];
         for (int i = 0; i < 4; ++i)
           for (int half = 0; half < 2; ++half)
-            factor.HcT.block<3, 3>(3 * t[i], 6 * k + 3 * half) =
-                Rg.transpose() * Hc[k].block<3, 3>(3 * half, 3 * i).transpose() * Rg;
+            factor.HcT.block<3, 3>(3 * t[i], static_cast<Eigen::Index>(6 * k) + 3 * half) =
+                R.transpose() * H.block<3, 3>(3 * half, 3 * i).transpose() * R;
+      };
+      const Eigen::VectorXd X = factor.rest_state && !stale_rest.empty() ? body.rest_positions() : Eigen::VectorXd();
+      for (std::size_t k : stale_rest) {  // at the rest state, which is the factor's frame
+        set_columns(k, base_jacobian(body, X, s.filopodia[k].base), Eigen::Matrix3d::Identity());
+        factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)) =
+            s.rest_compliance(s.filopodia[k].base, factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
+        factor.base_rotation[k] = Eigen::Matrix3d::Identity();
+        factor.rest_block[k] = 1;
       }
-      factor.C = factor.solver.solve(factor.HcT);  // A_ref⁻¹ H_cᵀ
-      // Once per compliance update, not per step, and with H_cᵀ sparse (12 non-zero rows per
-      // column): as a dense 6m × 3n × 6m product (28 M flops for 14 filopodia on the 4k-DoF body)
-      // it was most of the coupling time.
+      if (!stale_current.empty()) {
+        Eigen::MatrixXd HcT(factor.HcT.rows(), static_cast<Eigen::Index>(6 * stale_current.size()));
+        for (std::size_t j = 0; j < stale_current.size(); ++j) {
+          const std::size_t k = stale_current[j];
+          set_columns(k, base_jacobian(body, x_free, s.filopodia[k].base), Rg);
+          HcT.middleCols<6>(static_cast<Eigen::Index>(6 * j)) = factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k));
+          factor.base_rotation[k] = base_rotation[k];
+          factor.rest_block[k] = 0;
+        }
+        const Eigen::MatrixXd C = factor.solver.solve(HcT);  // A_ref⁻¹ H_cᵀ
+        for (std::size_t j = 0; j < stale_current.size(); ++j)
+          factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * stale_current[j])) =
+              C.middleCols<6>(static_cast<Eigen::Index>(6 * j));
+      }
+      // With H_cᵀ sparse (12 non-zero rows per column): as a dense 6m × 3n × 6m product (28 M
+      // flops for 14 filopodia on the 4k-DoF body) it was most of the coupling time.
       const Eigen::SparseMatrix<double> HcT_sparse = factor.HcT.sparseView();
       factor.Wc = HcT_sparse.transpose() * factor.C;
       factor.has_compliance = true;
-      factor.base_rotation = base_rotation;
       ++s.times.compliance_updates;
     }
     // Back in the world frame: W_c = R6 (H_refᵀ-frame W) R6ᵀ with R6 = diag(R_g, R_g) per base.

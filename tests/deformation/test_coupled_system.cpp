@@ -504,6 +504,16 @@ TEST(CoupledSystemFactorization, PerRunFollowsTheReferenceAndReadsItsFactorBack)
   EXPECT_EQ(again.factorizations, 0);  // read from the cache folder
   EXPECT_EQ(again.x, first.x);
   EXPECT_EQ(again.tip, first.tip);
+  // The base's rest-state compliance columns are kept next to the factor; a damaged file is
+  // solved again, to the same bits.
+  std::vector<std::filesystem::path> compliance;
+  for (const auto& e : std::filesystem::directory_iterator(cache))
+    if (e.path().filename().string().rfind("compliance-", 0) == 0) compliance.push_back(e.path());
+  ASSERT_EQ(compliance.size(), 1u);
+  std::filesystem::resize_file(compliance[0], std::filesystem::file_size(compliance[0]) - 8);
+  const Result repaired = simulate(BodyFactorization::per_run);
+  EXPECT_EQ(repaired.x, first.x);
+  EXPECT_EQ(repaired.tip, first.tip);
   Scene s;
   const double body_motion = (reference.x - s.x).cwiseAbs().maxCoeff();
   ASSERT_GT(body_motion, 2.0);  // the 60° turn of an 8 µm box
