@@ -111,16 +111,17 @@ struct CoupledSystem::Impl {
     Eigen::MatrixXd Wc;      // H_c A_c⁻¹ H_cᵀ in the factor's frame, 6m × 6m (made with C)
     bool has_compliance = false;
     // Per base: the rotation (factor's frame) of its tetrahedron that its 6 columns of H_cᵀ and C
-    // were made at; whether they are the rest state's (per_run: cacheable, see rest_compliance).
+    // were made at (the identity for the rest state's, see load_rest_compliance).
     std::vector<Eigen::Matrix3d> base_rotation;
-    std::vector<char> rest_block;
     bool rest_state = false;  // per_run: made at the rest state, kept across integrate() calls
     std::string key;          // per_run with a cache folder: the factor's cache key ("": no files)
   };
-  /// per_run: the columns A_ref⁻¹ H_cᵀ of base k at the rest state (where the factor was made),
-  /// read from the cache folder when it holds them for this factor and this mapped point, else
-  /// solved (6 columns on their own, so the bits do not depend on the other bases) and saved.
-  Eigen::MatrixXd rest_compliance(const MappedBase& base, const Eigen::MatrixXd& HcT_rest) const;
+  /// per_run: where the columns A_ref⁻¹ H_cᵀ of a base at the rest state (where the factor was
+  /// made) are kept for this factor and this mapped point (none without a cache key).
+  std::optional<std::filesystem::path> rest_compliance_file(const MappedBase& base, std::string& key) const;
+  /// Reads them into C (3n × 6); false when the file is absent, damaged or of another key.
+  bool load_rest_compliance(const MappedBase& base, Eigen::MatrixXd& C) const;
+  void save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const;
   /// per_run: makes `factor` the rest-state factor, read from the cache folder when it holds the
   /// one of this exact matrix, else factorized (and saved there).
   void use_rest_factor(const Handle& handle);
@@ -227,37 +228,42 @@ namespace {
 constexpr char kComplianceMagic[8] = {'F', 'G', 'C', 'O', 'M', 'P', '0', '1'};
 }  // namespace
 
-Eigen::MatrixXd CoupledSystem::Impl::rest_compliance(const MappedBase& base, const Eigen::MatrixXd& HcT_rest) const {
-  const Eigen::Index rows = HcT_rest.rows();
-  std::optional<std::filesystem::path> file;
+std::optional<std::filesystem::path> CoupledSystem::Impl::rest_compliance_file(const MappedBase& base,
+                                                                             std::string& key) const {
+  if (factor.key.empty() || !settings.factor_cache_dir) return std::nullopt;
+  Sha256 h;
+  h.update(fmt::format("rest compliance v1 | factor {} | tetrahedron {} | rows {} |", factor.key, base.tetrahedron,
+                       x.size()));
+  h.update(base.barycentric.data(), sizeof(base.barycentric));
+  key = h.hex_digest();
+  return *settings.factor_cache_dir / fmt::format("compliance-{}.bin", key.substr(0, 16));
+}
+
+bool CoupledSystem::Impl::load_rest_compliance(const MappedBase& base, Eigen::MatrixXd& C) const {
   std::string key;
-  if (!factor.key.empty() && settings.factor_cache_dir) {
-    Sha256 h;
-    h.update(fmt::format("rest compliance v1 | factor {} | tetrahedron {} | rows {} |", factor.key, base.tetrahedron, rows));
-    h.update(base.barycentric.data(), sizeof(base.barycentric));
-    key = h.hex_digest();
-    file = *settings.factor_cache_dir / fmt::format("compliance-{}.bin", key.substr(0, 16));
-    std::ifstream in(*file, std::ios::binary);
-    std::string head(sizeof(kComplianceMagic) + key.size(), '\0');
-    Eigen::MatrixXd C(rows, 6);
-    const auto bytes = static_cast<std::streamsize>(sizeof(double) * static_cast<std::size_t>(C.size()));
-    if (in && in.read(head.data(), static_cast<std::streamsize>(head.size())) &&
-        head == std::string(kComplianceMagic, sizeof(kComplianceMagic)) + key &&
-        in.read(reinterpret_cast<char*>(C.data()), bytes) && in.peek() == std::char_traits<char>::eof())
-      return C;
+  const auto file = rest_compliance_file(base, key);
+  if (!file) return false;
+  std::ifstream in(*file, std::ios::binary);
+  std::string head(sizeof(kComplianceMagic) + key.size(), '\0');
+  C.resize(x.size(), 6);
+  const auto bytes = static_cast<std::streamsize>(sizeof(double) * static_cast<std::size_t>(C.size()));
+  return in && in.read(head.data(), static_cast<std::streamsize>(head.size())) &&
+         head == std::string(kComplianceMagic, sizeof(kComplianceMagic)) + key &&
+         in.read(reinterpret_cast<char*>(C.data()), bytes) && in.peek() == std::char_traits<char>::eof();
+}
+
+void CoupledSystem::Impl::save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const {
+  std::string key;
+  const auto file = rest_compliance_file(base, key);
+  if (!file) return;
+  std::string out(kComplianceMagic, sizeof(kComplianceMagic));
+  out += key;
+  out.append(reinterpret_cast<const char*>(C.data()), sizeof(double) * static_cast<std::size_t>(C.size()));
+  try {
+    write_file_atomically(*file, out);
+  } catch (const std::exception& e) {
+    log::warn("a base's rest-state compliance is not cached: {}", e.what());
   }
-  Eigen::MatrixXd C = factor.solver.solve(HcT_rest);
-  if (file) {
-    std::string out(kComplianceMagic, sizeof(kComplianceMagic));
-    out += key;
-    out.append(reinterpret_cast<const char*>(C.data()), sizeof(double) * static_cast<std::size_t>(C.size()));
-    try {
-      write_file_atomically(*file, out);
-    } catch (const std::exception& e) {
-      log::warn("a base's rest-state compliance is not cached: {}", e.what());
-    }
-  }
-  return C;
 }
 
 CoupledSystem::~CoupledSystem() = default;
@@ -449,12 +455,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     // kComplianceRefreshRad (factor's frame) since they were made (H_c turns with its
     // tetrahedron). Reusing the rest-state factor (per_run), a base whose tetrahedron is within
     // that angle of its rest orientation takes the rest state's columns, which stay the same for
-    // the whole run and are kept in the cache folder (rest_compliance).
+    // the whole run and are kept in the cache folder (load_rest_compliance).
     if (!factor.has_compliance || factor.HcT.cols() != static_cast<Eigen::Index>(6 * m)) {
       factor.HcT = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(s.x.size()), static_cast<Eigen::Index>(6 * m));
       factor.C.resize(factor.HcT.rows(), factor.HcT.cols());
       factor.base_rotation.assign(m, Eigen::Matrix3d::Identity());
-      factor.rest_block.assign(m, 0);
     }
     std::vector<std::size_t> stale_rest, stale_current;
     std::vector<Eigen::Matrix3d> base_rotation(m);
@@ -495,28 +500,38 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
             factor.HcT.block<3, 3>(3 * t[i], static_cast<Eigen::Index>(6 * k) + 3 * half) =
                 R.transpose() * H.block<3, 3>(3 * half, 3 * i).transpose() * R;
       };
+      // The columns not read from the cache folder are solved in one batch. A multi-column
+      // solve gives each column the same bits whatever the other columns (6 per base, so always
+      // an even count: OpenBLAS's kernels pair columns; test SparseCholesky.ColumnsSolvedInAnyBatch-
+      // OfBlocksOfSixAreBitIdentical), so a cached base and a solved one agree to the bit.
       const Eigen::VectorXd X = factor.rest_state && !stale_rest.empty() ? body.rest_positions() : Eigen::VectorXd();
+      std::vector<std::size_t> solve, to_save;
       for (std::size_t k : stale_rest) {  // at the rest state, which is the factor's frame
         set_columns(k, base_jacobian(body, X, s.filopodia[k].base), Eigen::Matrix3d::Identity());
-        factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)) =
-            s.rest_compliance(s.filopodia[k].base, factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
         factor.base_rotation[k] = Eigen::Matrix3d::Identity();
-        factor.rest_block[k] = 1;
-      }
-      if (!stale_current.empty()) {
-        Eigen::MatrixXd HcT(factor.HcT.rows(), static_cast<Eigen::Index>(6 * stale_current.size()));
-        for (std::size_t j = 0; j < stale_current.size(); ++j) {
-          const std::size_t k = stale_current[j];
-          set_columns(k, base_jacobian(body, x_free, s.filopodia[k].base), Rg);
-          HcT.middleCols<6>(static_cast<Eigen::Index>(6 * j)) = factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k));
-          factor.base_rotation[k] = base_rotation[k];
-          factor.rest_block[k] = 0;
+        Eigen::MatrixXd C;
+        if (s.load_rest_compliance(s.filopodia[k].base, C)) {
+          factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)) = C;
+        } else {
+          solve.push_back(k);
+          to_save.push_back(k);
         }
-        const Eigen::MatrixXd C = factor.solver.solve(HcT);  // A_ref⁻¹ H_cᵀ
-        for (std::size_t j = 0; j < stale_current.size(); ++j)
-          factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * stale_current[j])) =
-              C.middleCols<6>(static_cast<Eigen::Index>(6 * j));
       }
+      for (std::size_t k : stale_current) {
+        set_columns(k, base_jacobian(body, x_free, s.filopodia[k].base), Rg);
+        factor.base_rotation[k] = base_rotation[k];
+        solve.push_back(k);
+      }
+      if (!solve.empty()) {
+        Eigen::MatrixXd HcT(factor.HcT.rows(), static_cast<Eigen::Index>(6 * solve.size()));
+        for (std::size_t j = 0; j < solve.size(); ++j)
+          HcT.middleCols<6>(static_cast<Eigen::Index>(6 * j)) = factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * solve[j]));
+        const Eigen::MatrixXd C = factor.solver.solve(HcT);  // A_ref⁻¹ H_cᵀ
+        for (std::size_t j = 0; j < solve.size(); ++j)
+          factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * solve[j])) = C.middleCols<6>(static_cast<Eigen::Index>(6 * j));
+      }
+      for (std::size_t k : to_save)
+        s.save_rest_compliance(s.filopodia[k].base, factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
       // With H_cᵀ sparse (12 non-zero rows per column): as a dense 6m × 3n × 6m product (28 M
       // flops for 14 filopodia on the 4k-DoF body) it was most of the coupling time.
       const Eigen::SparseMatrix<double> HcT_sparse = factor.HcT.sparseView();

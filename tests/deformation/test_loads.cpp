@@ -183,6 +183,32 @@ TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
   EXPECT_LT((A * chol.solve(rhs) - rhs).norm(), 1e-9 * rhs.norm());
 }
 
+TEST(SparseCholesky, ColumnsSolvedInAnyBatchOfBlocksOfSixAreBitIdentical) {
+  // The coupling solves each base's 6 compliance columns either with other bases' or on their own
+  // and caches them (coupled_system.cpp): a column's bits must not depend on its batch. A body
+  // of the presets' size (12 × 12 × 6 cells, 5k DoFs), so the supernodes are large enough for the
+  // dense kernels.
+  const auto m = filogen::deformation::testing::make_box_mesh(12, 12, 6, Eigen::Vector3d(24, 24, 12),
+                                                               Eigen::Vector3d(-12, -12, -6));
+  const TetBody b(m.vertices, m.tetrahedra, BodyMaterial{});
+  LinearizedObject o;
+  b.internal_forces_and_stiffness(b.rest_positions(), o.g, o.K);
+  o.mass = Eigen::VectorXd::Constant(o.g.size(), 1e-6);
+  o.drag = Eigen::VectorXd::Constant(o.g.size(), 1e-3);
+  o.f = Eigen::VectorXd::Zero(o.g.size());
+  Eigen::SparseMatrix<double> A;
+  Eigen::VectorXd rhs;
+  implicit_euler_system(o, Eigen::VectorXd::Zero(o.g.size()), 5.0, {0.1, 0.1}, &A, rhs);
+  SparseCholesky chol(SparseCholesky::Kind::body);
+  chol.factorize(A, "body");
+  const Eigen::MatrixXd B = Eigen::MatrixXd::Random(A.rows(), 60);
+  const Eigen::MatrixXd all = chol.solve(B);
+  for (int width : {6, 12, 30, 54})
+    for (int first = 0; first + width <= 60; first += 6)
+      ASSERT_EQ(chol.solve(Eigen::MatrixXd(B.middleCols(first, width))), all.middleCols(first, width))
+          << width << " columns from " << first;
+}
+
 TEST(SparseCholesky, ASavedBodyFactorLoadsBackAndSolvesBitForBit) {
   // The implicit-Euler matrix of a box body; its factor saved, loaded in another solver (as
   // another process would), and used for solves and for a refactorization of the same pattern.
