@@ -92,8 +92,9 @@ struct CouplingSettings {
   /// docs/benchmarks/deformation.txt). The compliance W uses the same factor, so the coupling
   /// stays exactly consistent with the step taken.
   BodyFactorization body_factorization = BodyFactorization::per_global_step;
-  /// per_run: where the rest-state factor is kept between processes (OUT/cache; none: kept for
-  /// this object's lifetime only). A file is used only for the exact matrix it was made from.
+  /// per_run: where the rest-state factor and the bases' rest-state compliance columns are kept
+  /// between processes (OUT/cache; none: kept for this object's lifetime only). A file is used
+  /// only by the same program (its build ID) for the same inputs it was made from.
   std::optional<std::filesystem::path> factor_cache_dir;
 };
 
