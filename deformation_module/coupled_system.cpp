@@ -121,7 +121,8 @@ struct CoupledSystem::Impl {
   std::optional<std::filesystem::path> rest_compliance_file(const MappedBase& base, std::string& key) const;
   /// Reads them into C (3n × 6); false when the file is absent, damaged or of another key.
   bool load_rest_compliance(const MappedBase& base, Eigen::MatrixXd& C) const;
-  void save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const;
+  /// Writes them; the error when the file cannot be written ("" when written or not cached).
+  std::string save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const;
   /// per_run: makes `factor` the rest-state factor, read from the cache folder when it holds the
   /// one of this exact matrix, else factorized (and saved there).
   void use_rest_factor(const Handle& handle);
@@ -252,18 +253,19 @@ bool CoupledSystem::Impl::load_rest_compliance(const MappedBase& base, Eigen::Ma
          in.read(reinterpret_cast<char*>(C.data()), bytes) && in.peek() == std::char_traits<char>::eof();
 }
 
-void CoupledSystem::Impl::save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const {
+std::string CoupledSystem::Impl::save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const {
   std::string key;
   const auto file = rest_compliance_file(base, key);
-  if (!file) return;
+  if (!file) return {};
   std::string out(kComplianceMagic, sizeof(kComplianceMagic));
   out += key;
   out.append(reinterpret_cast<const char*>(C.data()), sizeof(double) * static_cast<std::size_t>(C.size()));
   try {
     write_file_atomically(*file, out);
   } catch (const std::exception& e) {
-    log::warn("a base's rest-state compliance is not cached: {}", e.what());
+    return e.what();
   }
+  return {};
 }
 
 CoupledSystem::~CoupledSystem() = default;
@@ -530,8 +532,15 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
         for (std::size_t j = 0; j < solve.size(); ++j)
           factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * solve[j])) = C.middleCols<6>(static_cast<Eigen::Index>(6 * j));
       }
-      for (std::size_t k : to_save)
-        s.save_rest_compliance(s.filopodia[k].base, factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
+      std::size_t unsaved = 0;
+      std::string first_error;
+      for (std::size_t k : to_save) {
+        const std::string error =
+            s.save_rest_compliance(s.filopodia[k].base, factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
+        if (!error.empty() && unsaved++ == 0) first_error = error;
+      }
+      if (unsaved > 0)
+        log::warn("the rest-state compliance of {} of {} bases is not cached: {}", unsaved, to_save.size(), first_error);
       // With H_cᵀ sparse (12 non-zero rows per column): as a dense 6m × 3n × 6m product (28 M
       // flops for 14 filopodia on the 4k-DoF body) it was most of the coupling time.
       const Eigen::SparseMatrix<double> HcT_sparse = factor.HcT.sparseView();
