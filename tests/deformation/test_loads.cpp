@@ -183,14 +183,9 @@ TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
   EXPECT_LT((A * chol.solve(rhs) - rhs).norm(), 1e-9 * rhs.norm());
 }
 
-TEST(SparseCholesky, ColumnsSolvedInAnyBatchOfBlocksOfSixAreBitIdentical) {
-  // The coupling solves each base's 6 compliance columns either with other bases' or on their own
-  // and caches them (coupled_system.cpp): a column's bits must not depend on its batch. A body
-  // of the presets' size (12 × 12 × 6 cells, 5k DoFs), so the supernodes are large enough for the
-  // dense kernels.
-  const auto m = filogen::deformation::testing::make_box_mesh(12, 12, 6, Eigen::Vector3d(24, 24, 12),
-                                                               Eigen::Vector3d(-12, -12, -6));
-  const TetBody b(m.vertices, m.tetrahedra, BodyMaterial{});
+/// The implicit-Euler matrix of a body at rest (h = 5 s, r_K = 0.1 s, r_M = 0.1 /s, a tiny mass
+/// and drag per DoF), as the per_run factorization makes it.
+Eigen::SparseMatrix<double> rest_implicit_euler_matrix(const TetBody& b) {
   LinearizedObject o;
   b.internal_forces_and_stiffness(b.rest_positions(), o.g, o.K);
   o.mass = Eigen::VectorXd::Constant(o.g.size(), 1e-6);
@@ -199,6 +194,18 @@ TEST(SparseCholesky, ColumnsSolvedInAnyBatchOfBlocksOfSixAreBitIdentical) {
   Eigen::SparseMatrix<double> A;
   Eigen::VectorXd rhs;
   implicit_euler_system(o, Eigen::VectorXd::Zero(o.g.size()), 5.0, {0.1, 0.1}, &A, rhs);
+  return A;
+}
+
+TEST(SparseCholesky, ColumnsSolvedInAnyBatchOfBlocksOfSixAreBitIdentical) {
+  // The coupling solves each base's 6 compliance columns either with other bases' or on their own
+  // and caches them (coupled_system.cpp): a column's bits must not depend on its batch. A body
+  // of the presets' size (12 × 12 × 6 cells, 5k DoFs), so the supernodes are large enough for the
+  // dense kernels.
+  const auto m = filogen::deformation::testing::make_box_mesh(12, 12, 6, Eigen::Vector3d(24, 24, 12),
+                                                               Eigen::Vector3d(-12, -12, -6));
+  const TetBody b(m.vertices, m.tetrahedra, BodyMaterial{});
+  const Eigen::SparseMatrix<double> A = rest_implicit_euler_matrix(b);
   SparseCholesky chol(SparseCholesky::Kind::body);
   chol.factorize(A, "body");
   const Eigen::MatrixXd B = Eigen::MatrixXd::Random(A.rows(), 60);
@@ -213,14 +220,7 @@ TEST(SparseCholesky, ASavedBodyFactorLoadsBackAndSolvesBitForBit) {
   // The implicit-Euler matrix of a box body; its factor saved, loaded in another solver (as
   // another process would), and used for solves and for a refactorization of the same pattern.
   const TetBody b = box();
-  LinearizedObject o;
-  b.internal_forces_and_stiffness(b.rest_positions(), o.g, o.K);
-  o.mass = Eigen::VectorXd::Constant(o.g.size(), 1e-6);
-  o.drag = Eigen::VectorXd::Constant(o.g.size(), 1e-3);
-  o.f = Eigen::VectorXd::Zero(o.g.size());
-  Eigen::SparseMatrix<double> A;
-  Eigen::VectorXd rhs;
-  implicit_euler_system(o, Eigen::VectorXd::Zero(o.g.size()), 5.0, {0.1, 0.1}, &A, rhs);
+  const Eigen::SparseMatrix<double> A = rest_implicit_euler_matrix(b);
   SparseCholesky made(SparseCholesky::Kind::body);
   made.factorize(A, "body");
   const fs::path file = fs::temp_directory_path() / ("filogen-factor-" + std::to_string(getpid()) + ".bin");
