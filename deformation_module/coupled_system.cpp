@@ -492,8 +492,9 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     // mapping changed meanwhile shows as violation at the next step, which removes it (a
     // contraction by ≈ the angle).
     if (!stale_rest.empty() || !stale_current.empty()) {
-      // H_cᵀ of base k in the factor's frame from H_c at positions `at` in the world frame: rows
-      // (body DoFs) by R_gᵀ, the 6 constraint components by R_g.
+      // Base k's columns of H_cᵀ in the factor's frame from its H_c in a frame turned by R from
+      // it: rows (body DoFs) by Rᵀ, the 6 constraint components by R (R = R_g for H_c at the
+      // current state, the identity at the rest state).
       auto set_columns = [&](std::size_t k, const Eigen::Matrix<double, 6, 12>& H, const Eigen::Matrix3d& R) {
         factor.HcT.middleCols<6>(static_cast<Eigen::Index>(6 * k)).setZero();
         const auto& t = body.tetrahedra()[s.filopodia[k].base.tetrahedron];
@@ -506,7 +507,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
       // solve gives each column the same bits whatever the other columns (6 per base, so always
       // an even count: OpenBLAS's kernels pair columns; test SparseCholesky.ColumnsSolvedInAnyBatch-
       // OfBlocksOfSixAreBitIdentical), so a cached base and a solved one agree to the bit.
-      const Eigen::VectorXd X = factor.rest_state && !stale_rest.empty() ? body.rest_positions() : Eigen::VectorXd();
+      const Eigen::VectorXd X = stale_rest.empty() ? Eigen::VectorXd() : body.rest_positions();
       std::vector<std::size_t> solve, to_save;
       for (std::size_t k : stale_rest) {  // at the rest state, which is the factor's frame
         set_columns(k, base_jacobian(body, X, s.filopodia[k].base), Eigen::Matrix3d::Identity());

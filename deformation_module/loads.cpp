@@ -8,7 +8,6 @@
 #include <map>
 #include <sstream>
 
-
 #include "common/error.h"
 #include "common/rng.h"
 

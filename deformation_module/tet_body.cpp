@@ -65,7 +65,8 @@ Matrix3d cofactor(const Matrix3d& X) {
 /// determinant scaling γ = |det X|^(−1/3) converges quadratically and is ~5× cheaper than the SVD.
 /// The scaling only speeds up the iterations far from a rotation: it is used while det X differs
 /// from 1 by 1e-2 or more at the start and while an iteration changes X by 1e-2 or more
-/// (Higham 1986 §3; a cube root less per iteration, for the ~86 K decompositions of a frame). Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
+/// (Higham 1986 §3; a cube root less per iteration, for the ~86 K decompositions of a frame).
+/// Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
 Polar polar_decomposition(const Matrix3d& F) {
   const Matrix3d C0 = cofactor(F);
   const double det0 = F.col(0).dot(C0.col(0));

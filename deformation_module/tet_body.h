@@ -64,7 +64,8 @@ class TetBody {
   /// Throws InputError naming the tetrahedron (index, vertex indices, signed volume) when a rest
   /// tetrahedron is degenerate (|6V| below 1e-12 · ℓ³ of its longest edge) or negatively oriented,
   /// or when a vertex index is out of range; InputError for a non-finite vertex coordinate;
-  /// UsageError from material.validate(). Builds the stiffness pattern once (O(m) memory).
+  /// UsageError from material.validate(). The stiffness pattern (O(m) memory) is built on the
+  /// first assembly.
   /// Vertices in no tetrahedron are allowed (zero gradient, zero lumped volume, a zero diagonal block).
   TetBody(std::vector<Eigen::Vector3d> rest_vertices, std::vector<std::array<std::int32_t, 4>> tetrahedra,
           const BodyMaterial& material);
