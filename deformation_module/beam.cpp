@@ -16,125 +16,33 @@ namespace {
 /// or in radians; the exact Jacobian is differenced, so the error is O(step) ≈ 1e-7 relative.
 constexpr double kGeometricStep = 1e-7;
 
-/// Forward-mode dual number with 12 derivatives (the element's DoFs).
-struct Dual {
-  double v = 0.0;
-  Eigen::Matrix<double, 12, 1> d = Eigen::Matrix<double, 12, 1>::Zero();
-  Dual() = default;
-  Dual(double value) : v(value) {}  // NOLINT: constants promote implicitly
-};
-inline Dual operator+(const Dual& a, const Dual& b) { Dual r; r.v = a.v + b.v; r.d = a.d + b.d; return r; }
-inline Dual operator-(const Dual& a, const Dual& b) { Dual r; r.v = a.v - b.v; r.d = a.d - b.d; return r; }
-inline Dual operator-(const Dual& a) { Dual r; r.v = -a.v; r.d = -a.d; return r; }
-inline Dual operator*(const Dual& a, const Dual& b) { Dual r; r.v = a.v * b.v; r.d = a.d * b.v + b.d * a.v; return r; }
-inline Dual operator*(double a, const Dual& b) { Dual r; r.v = a * b.v; r.d = a * b.d; return r; }
-inline Dual operator/(const Dual& a, const Dual& b) {
-  Dual r;
-  r.v = a.v / b.v;
-  r.d = (a.d - r.v * b.d) / b.v;
-  return r;
-}
-inline Dual sqrt(const Dual& a) { Dual r; r.v = std::sqrt(a.v); r.d = a.d / (2.0 * r.v); return r; }
-inline Dual atan2(const Dual& y, const Dual& x) {
-  Dual r;
-  r.v = std::atan2(y.v, x.v);
-  r.d = (x.v * y.d - y.v * x.d) / (x.v * x.v + y.v * y.v);
-  return r;
-}
-inline double value(double a) { return a; }
-inline double value(const Dual& a) { return a.v; }
-using std::atan2;
-using std::sqrt;
+/// Below this rotation angle [rad] the inverse left Jacobian's coefficient of [θ]ₓ² is taken from
+/// its series (the closed form cancels: 1/θ² − (1 + cos θ)/(2θ sin θ) → 1/12).
+constexpr double kJacobianSeriesAngle = 1e-2;
 
-template <class T> using V3 = std::array<T, 3>;
-template <class T> using M3 = std::array<std::array<T, 3>, 3>;  // [row][col]
-
-template <class T> T dot(const V3<T>& a, const V3<T>& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-template <class T> V3<T> cross(const V3<T>& a, const V3<T>& b) {
-  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-template <class T> V3<T> scale(const V3<T>& a, const T& s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-template <class T> V3<T> col(const M3<T>& m, int c) { return {m[0][c], m[1][c], m[2][c]}; }
-
-/// log of a rotation matrix given as Aᵀ B with A's columns `a` and B = `b` (both 3×3 of T).
-template <class T> V3<T> log_relative(const M3<T>& A, const M3<T>& B) {
-  // M = Aᵀ B: M_ij = a_i · b_j with a_i, b_j the columns.
-  M3<T> M;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) M[i][j] = dot(col(A, i), col(B, j));
-  V3<T> w{0.5 * (M[2][1] - M[1][2]), 0.5 * (M[0][2] - M[2][0]), 0.5 * (M[1][0] - M[0][1])};
-  const T s2 = dot(w, w);
-  const T c = 0.5 * (M[0][0] + M[1][1] + M[2][2] - 1.0);
-  if (value(c) > 0.0 && value(s2) < 1e-4) {
+/// log(Eᵀ F) for rotation matrices E, F: the deformational rotation of a node in the element frame.
+Eigen::Vector3d log_relative(const Eigen::Matrix3d& E, const Eigen::Matrix3d& F) {
+  const Eigen::Matrix3d M = E.transpose() * F;
+  const Eigen::Vector3d w(0.5 * (M(2, 1) - M(1, 2)), 0.5 * (M(0, 2) - M(2, 0)), 0.5 * (M(1, 0) - M(0, 1)));
+  const double s2 = w.squaredNorm();
+  const double c = 0.5 * (M.trace() - 1.0);
+  if (c > 0.0 && s2 < 1e-4) {
     // θ/sin θ as a series in sin²θ: asin(s)/s = 1 + s²/6 + 3s⁴/40 + 5s⁶/112 + 35s⁸/1152.
-    const T f = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0))));
-    return scale(w, f);
+    return w * (1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0)))));
   }
-  if (value(s2) < 1e-20)
-    throw Error(ExitCode::numerical, "beam element folded back on itself (relative node rotation of π)");
-  const T s = sqrt(s2);
-  const T t = atan2(s, c);
-  return scale(w, t / s);
+  if (s2 < 1e-20) throw Error(ExitCode::numerical, "beam element folded back on itself (relative node rotation of π)");
+  const double s = std::sqrt(s2);
+  return w * (std::atan2(s, c) / s);
 }
 
-template <class T> M3<T> matmul_const(const M3<T>& A, const Eigen::Matrix3d& Q) {
-  M3<T> r;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) r[i][j] = A[i][0] * Q(0, j) + A[i][1] * Q(1, j) + A[i][2] * Q(2, j);
-  return r;
-}
-
-/// Deformational coordinates from the end nodes (templated for the dual numbers).
-template <class T>
-std::array<T, 7> kinematics(const V3<T>& xa, const M3<T>& Fa, const V3<T>& xb, const M3<T>& Fb, double L0) {
-  const V3<T> chord{xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]};
-  const T l = sqrt(dot(chord, chord));
-  if (value(l) < 1e-12) throw Error(ExitCode::numerical, "beam element collapsed to zero length");
-  const V3<T> e1 = scale(chord, T(1.0) / l);
-  const V3<T> fa1 = col(Fa, 1), fb1 = col(Fb, 1);
-  const V3<T> q{0.5 * (fa1[0] + fb1[0]), 0.5 * (fa1[1] + fb1[1]), 0.5 * (fa1[2] + fb1[2])};
-  V3<T> e3 = cross(e1, q);
-  const T n3 = sqrt(dot(e3, e3));
-  if (value(n3) < 1e-9) throw Error(ExitCode::numerical, "beam element twisted or bent by 90° within itself");
-  e3 = scale(e3, T(1.0) / n3);
-  const V3<T> e2 = cross(e3, e1);
-  M3<T> E;
-  for (int i = 0; i < 3; ++i) {
-    E[i][0] = e1[i];
-    E[i][1] = e2[i];
-    E[i][2] = e3[i];
-  }
-  const V3<T> ta = log_relative(E, Fa), tb = log_relative(E, Fb);
-  return {l - L0, ta[0], ta[1], ta[2], tb[0], tb[1], tb[2]};
-}
-
-M3<double> to_m3(const Eigen::Matrix3d& R) {
-  M3<double> m;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) m[i][j] = R(i, j);
-  return m;
-}
-
-/// (I + [θ]ₓ) R with θ the dual unit directions offset..offset+2: exact to first order.
-M3<Dual> perturbed_rotation(const Eigen::Matrix3d& R, int offset) {
-  M3<Dual> m;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      m[i][j].v = R(i, j);
-      // ([θ]ₓ R)_ij = Σ_k ε_{i k l}... written out: [θ]ₓ rows: (0,−θz,θy), (θz,0,−θx), (−θy,θx,0).
-    }
-  for (int j = 0; j < 3; ++j) {
-    // row 0: −θz R1j + θy R2j
-    m[0][j].d[offset + 2] -= R(1, j);
-    m[0][j].d[offset + 1] += R(2, j);
-    // row 1: θz R0j − θx R2j
-    m[1][j].d[offset + 2] += R(0, j);
-    m[1][j].d[offset + 0] -= R(2, j);
-    // row 2: −θy R0j + θx R1j
-    m[2][j].d[offset + 1] -= R(0, j);
-    m[2][j].d[offset + 0] += R(1, j);
-  }
-  return m;
+/// J_l⁻¹(θ) = I − ½[θ]ₓ + (1/t² − (1 + cos t)/(2t sin t)) [θ]ₓ², t = |θ|: the derivative of
+/// log(exp([φ]ₓ) exp([θ]ₓ)) in φ at φ = 0 (the inverse left Jacobian of SO(3)).
+Eigen::Matrix3d inverse_left_jacobian(const Eigen::Vector3d& theta) {
+  const double t2 = theta.squaredNorm(), t = std::sqrt(t2);
+  const double beta = t < kJacobianSeriesAngle ? 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
+                                               : 1.0 / t2 - (1.0 + std::cos(t)) / (2.0 * t * std::sin(t));
+  const Eigen::Matrix3d T = hat(theta);
+  return Eigen::Matrix3d::Identity() - 0.5 * T + beta * (T * T);
 }
 
 }  // namespace
@@ -159,26 +67,48 @@ Eigen::Matrix<double, 7, 7> natural_stiffness(const BeamElement& e, const BeamMa
 void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<double, 7, 1>& d,
                         Eigen::Matrix<double, 7, 12>* G) {
   const Eigen::Matrix3d Fa = s.rotation[e.a] * e.rest_offset_a, Fb = s.rotation[e.b] * e.rest_offset_b;
-  if (!G) {
-    const auto xa = s.position[e.a], xb = s.position[e.b];
-    const auto r = kinematics<double>({xa.x(), xa.y(), xa.z()}, to_m3(Fa), {xb.x(), xb.y(), xb.z()}, to_m3(Fb),
-                                      e.rest_length_um);
-    for (int i = 0; i < 7; ++i) d(i) = r[i];
-    return;
-  }
-  V3<Dual> xa, xb;
-  for (int i = 0; i < 3; ++i) {
-    xa[i].v = s.position[e.a](i);
-    xa[i].d[i] = 1.0;
-    xb[i].v = s.position[e.b](i);
-    xb[i].d[6 + i] = 1.0;
-  }
-  // F = (I + [θ]ₓ) R Q: perturb R Q directly (the increment acts on the left).
-  const auto r = kinematics<Dual>(xa, perturbed_rotation(Fa, 3), xb, perturbed_rotation(Fb, 9), e.rest_length_um);
-  for (int i = 0; i < 7; ++i) {
-    d(i) = r[i].v;
-    G->row(i) = r[i].d.transpose();
-  }
+  // The element frame E = (e1, e2, e3): e1 along the chord, e2 towards the mean q of the nodes'
+  // second axes, e3 = e1 × q / |e1 × q|.
+  const Eigen::Vector3d chord = s.position[e.b] - s.position[e.a];
+  const double l = chord.norm();
+  if (l < 1e-12) throw Error(ExitCode::numerical, "beam element collapsed to zero length");
+  const Eigen::Vector3d e1 = chord / l;
+  const Eigen::Vector3d q = 0.5 * (Fa.col(1) + Fb.col(1));
+  Eigen::Vector3d e3 = e1.cross(q);
+  const double n3 = e3.norm();
+  if (n3 < 1e-9) throw Error(ExitCode::numerical, "beam element twisted or bent by 90° within itself");
+  e3 /= n3;
+  const Eigen::Vector3d e2 = e3.cross(e1);
+  Eigen::Matrix3d E;
+  E << e1, e2, e3;
+  const Eigen::Vector3d ta = log_relative(E, Fa), tb = log_relative(E, Fb);
+  d << l - e.rest_length_um, ta, tb;
+  if (!G) return;
+  // G = ∂d/∂q, columns (x_a, θ_a, x_b, θ_b). ∂l = e1·(δx_b − δx_a). The frame turns by δω with,
+  // in its own axes (δe_i = δω × e_i, δe1 = (I − e1e1ᵀ)δc/l, δe2·e3 from e2 = q⊥/|q⊥|):
+  //   δω·e1 = [δq·e3 − (q·e1)(e3·δc)/l] / n3,  δq·e3 = ½[(f_a2 × e3)·δθ_a + (f_b2 × e3)·δθ_b],
+  //   δω·e2 = −e3·δc/l,  δω·e3 = e2·δc/l,
+  // with c the chord and f_a2, f_b2 the nodes' second axes. Node a's relative rotation
+  // Eᵀ F_a is perturbed on the left by φ_a = Eᵀ(δθ_a − δω), so δθ_a = J_l⁻¹(θ_a) φ_a, and the
+  // same for b.
+  Eigen::Matrix<double, 3, 12> W = Eigen::Matrix<double, 3, 12>::Zero();  // Eᵀ ∂ω/∂q
+  Eigen::Matrix3d Wc;                                                      // Eᵀ ∂ω/∂c
+  Wc.row(0) = (-q.dot(e1) / (n3 * l)) * e3.transpose();
+  Wc.row(1) = (-1.0 / l) * e3.transpose();
+  Wc.row(2) = (1.0 / l) * e2.transpose();
+  W.block<3, 3>(0, 0) = -Wc;
+  W.block<3, 3>(0, 6) = Wc;
+  W.block<1, 3>(0, 3) = (0.5 / n3) * Fa.col(1).cross(e3).transpose();
+  W.block<1, 3>(0, 9) = (0.5 / n3) * Fb.col(1).cross(e3).transpose();
+  G->setZero();
+  G->block<1, 3>(0, 0) = -e1.transpose();
+  G->block<1, 3>(0, 6) = e1.transpose();
+  Eigen::Matrix<double, 3, 12> phi = -W;
+  phi.block<3, 3>(0, 3) += E.transpose();
+  G->middleRows<3>(1) = inverse_left_jacobian(ta) * phi;
+  phi.block<3, 3>(0, 3) -= E.transpose();
+  phi.block<3, 3>(0, 9) += E.transpose();
+  G->middleRows<3>(4) = inverse_left_jacobian(tb) * phi;
 }
 
 BeamTree::BeamTree(std::int32_t node_count, std::vector<BeamElement> elements, const BeamMaterial& material)

@@ -17,8 +17,9 @@
 // motion costs exactly nothing and the response to small loads is the linear Timoshenko element's
 // (nodally exact for end loads, any element count). Large rotations are exact in the kinematics.
 //
-// The internal force is the exact gradient Gᵀ K_n d, G = ∂d/∂q computed by forward-mode
-// automatic differentiation of the kinematics. The stiffness for the implicit step is the exact
+// The internal force is the exact gradient Gᵀ K_n d, G = ∂d/∂q in closed form (the frame's
+// rotation rate and the inverse left Jacobian of SO(3), element_kinematics; checked against
+// differences of d in tests/deformation/test_beam.cpp). The stiffness for the implicit step is the exact
 // Hessian, material part Gᵀ K_n G plus geometric part Σ_i (K_n d)_i ∂²d_i/∂q² (the latter by
 // forward differences of the exact G), made positive semi-definite per element by taking the
 // absolute value of its negative eigenvalues (from compression or large end moments). Clamping

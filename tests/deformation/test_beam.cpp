@@ -167,6 +167,48 @@ struct Bent {
 };
 }  // namespace
 
+TEST(Beam, KinematicsJacobianIsTheDerivativeOfTheCoordinates) {
+  // Central differences of d against the closed-form G, for each element of the bent tree and
+  // for single elements at the edges of the formulas: no relative rotation (series branches),
+  // a large one (2.5 rad), a branch point.
+  constexpr double kStep = 1e-6, kJacobianTolerance = 1e-7;
+  std::vector<std::pair<BeamElement, BeamState>> cases;
+  Bent b;
+  for (const auto& e : b.tree.elements()) cases.push_back({e, b.state});
+  auto single = [](const Eigen::Vector3d& xb, const Eigen::Matrix3d& Rb, const Eigen::Matrix3d& Qa) {
+    BeamElement e{0, 1, 0.1, 0.5};
+    e.rest_offset_a = Qa;
+    BeamState s;
+    s.position = {Eigen::Vector3d(0.1, -0.2, 0.3), xb};
+    s.rotation = {exp_map(Eigen::Vector3d(0.3, -1.2, 0.4)), Rb};
+    return std::make_pair(e, s);
+  };
+  const Eigen::Matrix3d Ra = exp_map(Eigen::Vector3d(0.3, -1.2, 0.4));
+  cases.push_back(single(Eigen::Vector3d(0.1, -0.2, 0.3) + 0.5 * Ra.col(0), Ra, Eigen::Matrix3d::Identity()));
+  cases.push_back(single(Eigen::Vector3d(0.1, -0.2, 0.3) + 0.4 * Ra.col(0) + 0.1 * Ra.col(2),
+                         exp_map(Eigen::Vector3d(2.5, 0.1, 0.0)) * Ra, Eigen::Matrix3d::Identity()));
+  cases.push_back(single(Eigen::Vector3d(0.4, 0.1, 0.2), Ra * exp_map(Eigen::Vector3d(0, 0.2, 0.9)),
+                         exp_map(Eigen::Vector3d(0, 0, 0.9))));
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const auto& [e, s] = cases[k];
+    Eigen::Matrix<double, 7, 1> d, dp, dm;
+    Eigen::Matrix<double, 7, 12> G;
+    element_kinematics(e, s, d, &G);
+    for (int j = 0; j < 12; ++j) {
+      BeamState p = s, m = s;
+      const int node = j < 6 ? e.a : e.b, c = j % 6;
+      Eigen::VectorXd dq = Eigen::VectorXd::Zero(6 * static_cast<Eigen::Index>(s.position.size()));
+      dq(6 * node + c) = kStep;
+      apply_increment(p, dq);
+      apply_increment(m, -dq);
+      element_kinematics(e, p, dp, nullptr);
+      element_kinematics(e, m, dm, nullptr);
+      const Eigen::Matrix<double, 7, 1> column = (dp - dm) / (2 * kStep);
+      EXPECT_LT((column - G.col(j)).lpNorm<Eigen::Infinity>(), kJacobianTolerance) << "case " << k << ", DoF " << j;
+    }
+  }
+}
+
 TEST(Beam, ForcesAreTheGradientOfTheEnergy) {
   Bent b;
   Eigen::VectorXd g;
