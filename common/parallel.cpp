@@ -4,7 +4,9 @@
 #include <fmt/format.h>
 #include <sched.h>
 
+#include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <condition_variable>
 #include <cstdlib>
 
@@ -33,6 +35,15 @@ int default_threads() {
 namespace detail {
 namespace {
 
+/// How long an idle helper checks for the next loop before it sleeps.
+constexpr std::chrono::microseconds kSpinBeforeSleeping{200};
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#endif
+}
+
 /// The process's worker threads. One loop runs at a time (`busy`); its helpers are the first
 /// `wanted` workers to wake for its generation, each taking one slot.
 class Pool {
@@ -51,6 +62,7 @@ class Pool {
     wanted_ = helpers;
     taken_ = finished_ = 0;
     ++generation_;
+    published_.store(generation_, std::memory_order_release);
     lock.unlock();
     wake_.notify_all();
     run_here(body, context);
@@ -72,6 +84,17 @@ class Pool {
     std::uint64_t seen = 0;
     std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
+      if (generation_ == seen) {
+        // Spin a little before sleeping: loops often follow each other within a fraction of a
+        // millisecond (an internal step of the deformation module runs four), and on a VM a
+        // sleeping helper's wake-up costs tens of µs (futex, inter-processor interrupt) before
+        // it takes any item.
+        lock.unlock();
+        const auto until = std::chrono::steady_clock::now() + kSpinBeforeSleeping;
+        while (published_.load(std::memory_order_acquire) == seen && std::chrono::steady_clock::now() < until)
+          cpu_relax();
+        lock.lock();
+      }
       wake_.wait(lock, [&] { return generation_ != seen && taken_ < wanted_; });
       seen = generation_;
       ++taken_;
@@ -90,6 +113,7 @@ class Pool {
   std::vector<std::thread> workers_;
   bool busy_ = false;
   std::uint64_t generation_ = 0;
+  std::atomic<std::uint64_t> published_{0};  ///< generation_, for the helpers' spinning
   void (*body_)(void*) = nullptr;
   void* context_ = nullptr;
   int wanted_ = 0, taken_ = 0, finished_ = 0;
