@@ -12,10 +12,6 @@
 namespace filogen::deformation {
 namespace {
 
-/// Forward-difference step of the geometric stiffness, relative to the element length (positions)
-/// or in radians; the exact Jacobian is differenced, so the error is O(step) ≈ 1e-7 relative.
-constexpr double kGeometricStep = 1e-7;
-
 /// Below this rotation angle [rad] the inverse left Jacobian's coefficient of [θ]ₓ² is taken from
 /// its series (the closed form cancels: 1/θ² − (1 + cos θ)/(2θ sin θ) → 1/12).
 constexpr double kJacobianSeriesAngle = 1e-2;
@@ -64,51 +60,156 @@ Eigen::Matrix<double, 7, 7> natural_stiffness(const BeamElement& e, const BeamMa
   return K;
 }
 
+namespace {
+
+using Matrix12d = Eigen::Matrix<double, 12, 12>;
+using Matrix3x12d = Eigen::Matrix<double, 3, 12>;
+
+/// β'(t)/t for J_l⁻¹'s coefficient β(t) = 1/t² − (1 + cos t)/(2t sin t) (series below 0.1 rad,
+/// where the closed form cancels to ~1e-9 relative).
+double inverse_left_jacobian_slope(double t) {
+  const double t2 = t * t;
+  if (t < 0.1) return 1.0 / 360.0 + t2 * (1.0 / 7560.0 + t2 / 201600.0);
+  const double s = std::sin(0.5 * t);
+  return -2.0 / (t2 * t2) + 1.0 / (4.0 * t2 * s * s) + (1.0 + std::cos(t)) / (2.0 * std::sin(t) * t2 * t);
+}
+
+/// An element's frame and deformational coordinates at a state, with what their derivatives need.
+/// The element frame E = (e1, e2, e3): e1 along the chord, e2 towards the mean q of the nodes'
+/// second axes, e3 = e1 × q / |e1 × q|.
+struct ElementFrame {
+  Eigen::Matrix3d Fa, Fb;  ///< node frames times their rest offsets
+  double l = 0, n3 = 0;    ///< chord length, |e1 × q|
+  Eigen::Vector3d e1, e2, e3, q;
+  Eigen::Matrix3d E;
+  Eigen::Vector3d ta, tb;  ///< log(Eᵀ F_a), log(Eᵀ F_b)
+
+  ElementFrame(const BeamElement& e, const BeamState& s)
+      : Fa(s.rotation[e.a] * e.rest_offset_a), Fb(s.rotation[e.b] * e.rest_offset_b) {
+    const Eigen::Vector3d chord = s.position[e.b] - s.position[e.a];
+    l = chord.norm();
+    if (l < 1e-12) throw Error(ExitCode::numerical, "beam element collapsed to zero length");
+    e1 = chord / l;
+    q = 0.5 * (Fa.col(1) + Fb.col(1));
+    e3 = e1.cross(q);
+    n3 = e3.norm();
+    if (n3 < 1e-9) throw Error(ExitCode::numerical, "beam element twisted or bent by 90° within itself");
+    e3 /= n3;
+    e2 = e3.cross(e1);
+    E << e1, e2, e3;
+    ta = log_relative(E, Fa);
+    tb = log_relative(E, Fb);
+  }
+
+  /// W = Eᵀ ∂ω/∂q (3×12, columns x_a, θ_a, x_b, θ_b): the frame's rotation δω in its own axes.
+  /// With c the chord, δe_i = δω × e_i, δe1 = (I − e1e1ᵀ)δc/l and e2 = q⊥/|q⊥|:
+  ///   δω·e1 = [δq·e3 − (q·e1)(e3·δc)/l] / n3,  δq·e3 = ½[(f_a2 × e3)·δθ_a + (f_b2 × e3)·δθ_b],
+  ///   δω·e2 = −e3·δc/l,  δω·e3 = e2·δc/l,
+  /// with f_a2, f_b2 the nodes' second axes.
+  Matrix3x12d frame_rate() const {
+    Matrix3x12d W = Matrix3x12d::Zero();
+    Eigen::Matrix3d Wc;  // Eᵀ ∂ω/∂c
+    Wc.row(0) = (-q.dot(e1) / (n3 * l)) * e3.transpose();
+    Wc.row(1) = (-1.0 / l) * e3.transpose();
+    Wc.row(2) = (1.0 / l) * e2.transpose();
+    W.block<3, 3>(0, 0) = -Wc;
+    W.block<3, 3>(0, 6) = Wc;
+    W.block<1, 3>(0, 3) = (0.5 / n3) * Fa.col(1).cross(e3).transpose();
+    W.block<1, 3>(0, 9) = (0.5 / n3) * Fb.col(1).cross(e3).transpose();
+    return W;
+  }
+
+  /// Φ_n = Eᵀ S_n − W: node n's relative rotation Eᵀ F_n is perturbed on the left by Φ_n δq
+  /// (S_n selects δθ_n), so ∂θ_n/∂q = J_l⁻¹(θ_n) Φ_n.
+  static Matrix3x12d left_perturbation(const Eigen::Matrix3d& E, const Matrix3x12d& W, int node) {
+    Matrix3x12d phi = -W;
+    phi.block<3, 3>(0, node == 0 ? 3 : 9) += E.transpose();
+    return phi;
+  }
+
+  /// G = ∂d/∂q (7×12).
+  void jacobian(const Matrix3x12d& W, Eigen::Matrix<double, 7, 12>& G) const {
+    G.setZero();
+    G.block<1, 3>(0, 0) = -e1.transpose();
+    G.block<1, 3>(0, 6) = e1.transpose();
+    G.middleRows<3>(1) = inverse_left_jacobian(ta) * left_perturbation(E, W, 0);
+    G.middleRows<3>(4) = inverse_left_jacobian(tb) * left_perturbation(E, W, 1);
+  }
+
+  /// The geometric stiffness ∂(Gᵀ f)/∂q at fixed f (7): the derivative of the gradient of fᵀd
+  /// along each DoF's increment (for rotations the left increment, so it is not symmetric; the
+  /// caller symmetrizes). With y_n = J_l⁻¹(θ_n)ᵀ f_n the gradient is
+  ///   Gᵀ f = f_0 ∇l + Σ_n Φ_nᵀ y_n,  Φ_nᵀ y = S_nᵀ E y − Wᵀ y,
+  /// so its derivative is f_0 ∇²l + Σ_n [Φ_nᵀ (∂y_n/∂θ_n) G_n + S_nᵀ ∂(E y_n) − ∂(Wᵀ y_n)] with
+  /// ∂(E y) = −[E y]ₓ E W δq and ∂W from the derivatives of e_i, l, n3, q (frame_rate()).
+  Matrix12d geometric_stiffness(const Matrix3x12d& W, const Eigen::Matrix<double, 7, 12>& G,
+                                const Eigen::Matrix<double, 7, 1>& f) const {
+    Matrix12d K = Matrix12d::Zero();
+    // f_0 ∇²l: ∇l = (−e1, 0, e1, 0), ∂e1/∂c = (I − e1e1ᵀ)/l.
+    const Eigen::Matrix3d P = (Eigen::Matrix3d::Identity() - e1 * e1.transpose()) * (f(0) / l);
+    K.block<3, 3>(0, 0) = P;
+    K.block<3, 3>(6, 6) = P;
+    K.block<3, 3>(0, 6) = -P;
+    K.block<3, 3>(6, 0) = -P;
+    // Derivatives of the frame's pieces as linear maps of δq (3×12 or 1×12).
+    const Matrix3x12d Domega = E * W;  // δω
+    const Matrix3x12d De1 = -hat(e1) * Domega, De2 = -hat(e2) * Domega, De3 = -hat(e3) * Domega;
+    Matrix3x12d Dc = Matrix3x12d::Zero();
+    Dc.block<3, 3>(0, 0) = -Eigen::Matrix3d::Identity();
+    Dc.block<3, 3>(0, 6) = Eigen::Matrix3d::Identity();
+    const Eigen::Matrix<double, 1, 12> Dl = e1.transpose() * Dc;
+    Matrix3x12d Dq = Matrix3x12d::Zero();  // δq = ½(δθ_a × f_a2 + δθ_b × f_b2)
+    Dq.block<3, 3>(0, 3) = -0.5 * hat(Fa.col(1));
+    Dq.block<3, 3>(0, 9) = -0.5 * hat(Fb.col(1));
+    const double qe1 = q.dot(e1), kappa = qe1 / (n3 * l);
+    // n3 = |q⊥|, q⊥ = q − (q·e1)e1 = n3 e2: δn3 = e2·δq − (q·e1) e2·δe1, e2·δe1 = e2·δc/l.
+    const Eigen::Matrix<double, 1, 12> Dn3 = e2.transpose() * Dq - (qe1 / l) * (e2.transpose() * Dc);
+    const Eigen::Matrix<double, 1, 12> Dqe1 = e1.transpose() * Dq + q.transpose() * De1;
+    const Eigen::Matrix<double, 1, 12> Dkappa = Dqe1 / (n3 * l) - (kappa / n3) * Dn3 - (kappa / l) * Dl;
+    const Eigen::Vector3d fa_e3 = Fa.col(1).cross(e3), fb_e3 = Fb.col(1).cross(e3);
+    for (int node = 0; node < 2; ++node) {
+      const Eigen::Vector3d& theta = node == 0 ? ta : tb;
+      const Eigen::Vector3d fn = f.segment<3>(1 + 3 * node);
+      // y = J_l⁻¹(θ)ᵀ f = f + ½ θ × f + β (θ(θ·f) − t² f) and its derivative in θ.
+      const double t2 = theta.squaredNorm(), t = std::sqrt(t2);
+      const double beta = t < kJacobianSeriesAngle ? 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
+                                                   : 1.0 / t2 - (1.0 + std::cos(t)) / (2.0 * t * std::sin(t));
+      const double tf = theta.dot(fn);
+      const Eigen::Vector3d y = fn + 0.5 * theta.cross(fn) + beta * (theta * tf - t2 * fn);
+      const Eigen::Matrix3d dy = -0.5 * hat(fn) +
+                                 beta * (theta * fn.transpose() + tf * Eigen::Matrix3d::Identity() - 2.0 * fn * theta.transpose()) +
+                                 inverse_left_jacobian_slope(t) * (theta * tf - t2 * fn) * theta.transpose();
+      const Matrix3x12d phi = left_perturbation(E, W, node);
+      // (Small fixed-size products are written lazyProduct: Eigen would run them through its
+      // blocked GEMM kernel, whose packing costs more than the product.)
+      const Matrix3x12d dyG = dy.lazyProduct(G.middleRows<3>(1 + 3 * node));
+      K.noalias() += phi.transpose().lazyProduct(dyG);
+      // S_nᵀ ∂(E y): rows of θ_n.
+      K.middleRows<3>(node == 0 ? 3 : 9).noalias() -= hat(E * y) * Domega;
+      // −∂(Wᵀ y): Wᵀ y has x_b part v = −y0 κ e3 − (y1/l) e3 + (y2/l) e2 (x_a part −v) and θ_a,
+      // θ_b parts y0 (f_a2 × e3)/(2 n3), y0 (f_b2 × e3)/(2 n3).
+      const Matrix3x12d Dv = -y(0) * (e3 * Dkappa + kappa * De3) - (y(1) / l) * De3 + (y(1) / (l * l)) * e3 * Dl +
+                             (y(2) / l) * De2 - (y(2) / (l * l)) * e2 * Dl;
+      K.middleRows<3>(0) += Dv;
+      K.middleRows<3>(6) -= Dv;
+      const double c = y(0) / (2.0 * n3);
+      // ∂(f_n2 × e3) = δθ_n × f_n2 × e3 + f_n2 × δe3; the first is [e3]ₓ[f_n2]ₓ δθ_n.
+      K.middleRows<3>(3) -= c * hat(Fa.col(1)) * De3 - (c / n3) * fa_e3 * Dn3;
+      K.middleRows<3>(9) -= c * hat(Fb.col(1)) * De3 - (c / n3) * fb_e3 * Dn3;
+      K.block<3, 3>(3, 3) -= c * hat(e3) * hat(Fa.col(1));
+      K.block<3, 3>(9, 9) -= c * hat(e3) * hat(Fb.col(1));
+    }
+    return K;
+  }
+};
+
+}  // namespace
+
 void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<double, 7, 1>& d,
                         Eigen::Matrix<double, 7, 12>* G) {
-  const Eigen::Matrix3d Fa = s.rotation[e.a] * e.rest_offset_a, Fb = s.rotation[e.b] * e.rest_offset_b;
-  // The element frame E = (e1, e2, e3): e1 along the chord, e2 towards the mean q of the nodes'
-  // second axes, e3 = e1 × q / |e1 × q|.
-  const Eigen::Vector3d chord = s.position[e.b] - s.position[e.a];
-  const double l = chord.norm();
-  if (l < 1e-12) throw Error(ExitCode::numerical, "beam element collapsed to zero length");
-  const Eigen::Vector3d e1 = chord / l;
-  const Eigen::Vector3d q = 0.5 * (Fa.col(1) + Fb.col(1));
-  Eigen::Vector3d e3 = e1.cross(q);
-  const double n3 = e3.norm();
-  if (n3 < 1e-9) throw Error(ExitCode::numerical, "beam element twisted or bent by 90° within itself");
-  e3 /= n3;
-  const Eigen::Vector3d e2 = e3.cross(e1);
-  Eigen::Matrix3d E;
-  E << e1, e2, e3;
-  const Eigen::Vector3d ta = log_relative(E, Fa), tb = log_relative(E, Fb);
-  d << l - e.rest_length_um, ta, tb;
-  if (!G) return;
-  // G = ∂d/∂q, columns (x_a, θ_a, x_b, θ_b). ∂l = e1·(δx_b − δx_a). The frame turns by δω with,
-  // in its own axes (δe_i = δω × e_i, δe1 = (I − e1e1ᵀ)δc/l, δe2·e3 from e2 = q⊥/|q⊥|):
-  //   δω·e1 = [δq·e3 − (q·e1)(e3·δc)/l] / n3,  δq·e3 = ½[(f_a2 × e3)·δθ_a + (f_b2 × e3)·δθ_b],
-  //   δω·e2 = −e3·δc/l,  δω·e3 = e2·δc/l,
-  // with c the chord and f_a2, f_b2 the nodes' second axes. Node a's relative rotation
-  // Eᵀ F_a is perturbed on the left by φ_a = Eᵀ(δθ_a − δω), so δθ_a = J_l⁻¹(θ_a) φ_a, and the
-  // same for b.
-  Eigen::Matrix<double, 3, 12> W = Eigen::Matrix<double, 3, 12>::Zero();  // Eᵀ ∂ω/∂q
-  Eigen::Matrix3d Wc;                                                      // Eᵀ ∂ω/∂c
-  Wc.row(0) = (-q.dot(e1) / (n3 * l)) * e3.transpose();
-  Wc.row(1) = (-1.0 / l) * e3.transpose();
-  Wc.row(2) = (1.0 / l) * e2.transpose();
-  W.block<3, 3>(0, 0) = -Wc;
-  W.block<3, 3>(0, 6) = Wc;
-  W.block<1, 3>(0, 3) = (0.5 / n3) * Fa.col(1).cross(e3).transpose();
-  W.block<1, 3>(0, 9) = (0.5 / n3) * Fb.col(1).cross(e3).transpose();
-  G->setZero();
-  G->block<1, 3>(0, 0) = -e1.transpose();
-  G->block<1, 3>(0, 6) = e1.transpose();
-  Eigen::Matrix<double, 3, 12> phi = -W;
-  phi.block<3, 3>(0, 3) += E.transpose();
-  G->middleRows<3>(1) = inverse_left_jacobian(ta) * phi;
-  phi.block<3, 3>(0, 3) -= E.transpose();
-  phi.block<3, 3>(0, 9) += E.transpose();
-  G->middleRows<3>(4) = inverse_left_jacobian(tb) * phi;
+  const ElementFrame frame(e, s);
+  d << frame.l - e.rest_length_um, frame.ta, frame.tb;
+  if (G) frame.jacobian(frame.frame_rate(), *G);
 }
 
 BeamTree::BeamTree(std::int32_t node_count, std::vector<BeamElement> elements, const BeamMaterial& material)
@@ -173,42 +274,21 @@ void BeamTree::forces_and_stiffness(const BeamState& s, Eigen::VectorXd& g, Eige
 }
 
 void BeamTree::element_tangent(std::size_t k, const BeamState& s, ElementTangent& out) const {
-  Eigen::Matrix<double, 7, 1> d, d_step;
-  Eigen::Matrix<double, 7, 12> G, G_step;
-  BeamState local;  // the element's two nodes, perturbed one DoF at a time
-  local.position.resize(2);
-  local.rotation.resize(2);
   const auto& e = elements_[k];
-  element_kinematics(e, s, d, &G);
+  const ElementFrame frame(e, s);
+  const Matrix3x12d W = frame.frame_rate();
+  Eigen::Matrix<double, 7, 12> G;
+  frame.jacobian(W, G);
+  Eigen::Matrix<double, 7, 1> d;
+  d << frame.l - e.rest_length_um, frame.ta, frame.tb;
   const Eigen::Matrix<double, 7, 7> Kn = natural_stiffness(e, material_);
   const Eigen::Matrix<double, 7, 1> fl = Kn * d;
   out.g = G.transpose() * fl;
   Eigen::Matrix<double, 12, 12>& Ke = out.K;
-  Ke = G.transpose() * Kn * G;
-  // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q² by forward differences of the exact Jacobian. d
-  // depends on the positions only through the chord x_b − x_a, so ∂/∂x_a = −∂/∂x_b of
-  // anything and the x_a columns are the negated x_b ones: 9 differences, not 12.
-  BeamElement local_e = e;
-  local_e.a = 0;
-  local_e.b = 1;
-  Eigen::Matrix<double, 12, 12> Kg;
-  for (int j = 3; j < 12; ++j) {
-    local.position[0] = s.position[static_cast<std::size_t>(e.a)];
-    local.position[1] = s.position[static_cast<std::size_t>(e.b)];
-    local.rotation[0] = s.rotation[static_cast<std::size_t>(e.a)];
-    local.rotation[1] = s.rotation[static_cast<std::size_t>(e.b)];
-    const int node = j < 6 ? 0 : 1, c = j % 6;
-    const double eps = kGeometricStep * (c < 3 ? e.rest_length_um : 1.0);
-    if (c < 3) {
-      local.position[static_cast<std::size_t>(node)](c) += eps;
-    } else {
-      local.rotation[static_cast<std::size_t>(node)] =
-          exp_map(eps * Eigen::Vector3d::Unit(c - 3)) * local.rotation[static_cast<std::size_t>(node)];
-    }
-    element_kinematics(local_e, local, d_step, &G_step);
-    Kg.col(j) = (G_step - G).transpose() * fl / eps;
-  }
-  Kg.leftCols<3>() = -Kg.middleCols<3>(6);
+  Ke = G.transpose().lazyProduct(Kn.lazyProduct(G));
+  // Geometric part Σ_i (K_n d)_i ∂²d_i/∂q², in closed form (ElementFrame::geometric_stiffness),
+  // symmetrized: the derivative along left rotation increments is not symmetric, the Hessian is.
+  const Matrix12d Kg = frame.geometric_stiffness(W, G, fl);
   Ke += 0.5 * (Kg + Kg.transpose());
   // Keep the element's tangent positive semi-definite (projected Newton): negative eigenvalues,
   // which the geometric part brings in under compression and large moments, are replaced by
@@ -228,7 +308,8 @@ void BeamTree::element_tangent(std::size_t k, const BeamState& s, ElementTangent
   if (Eigen::LLT<Eigen::Matrix<double, 9, 9>>(shifted).info() != Eigen::Success) {
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(M);
     if (eig.eigenvalues().minCoeff() < 0.0) {
-      M = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose();
+      const Eigen::Matrix<double, 9, 9> scaled_vectors = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal();
+      M = scaled_vectors.lazyProduct(eig.eigenvectors().transpose());
       // Ke(i, j) = e_i e_j M(ρ_i, ρ_j): DoF i is row ρ_i of E with the coefficient e_i.
       static constexpr int kReduced[12] = {0, 1, 2, 3, 4, 5, 0, 1, 2, 6, 7, 8};
       const double e[12] = {-M_SQRT1_2, -M_SQRT1_2, -M_SQRT1_2, 1, 1, 1, M_SQRT1_2, M_SQRT1_2, M_SQRT1_2, 1, 1, 1};

@@ -265,6 +265,46 @@ TEST(Beam, StiffnessStaysPositiveSemiDefiniteWhenTheExactHessianIsNot) {
   EXPECT_LT(rel, 0.5);
 }
 
+TEST(Beam, ElementTangentIsTheProjectedExactHessian) {
+  // Each element's tangent against the central-difference Hessian of its own energy gradient
+  // (BeamTree::exact_stiffness), with the negative eigenvalues made positive as the tangent
+  // does: the closed-form geometric stiffness, indefinite or not, at relative rotations below
+  // and above the series thresholds (0.01 and 0.1 rad) and at a branch point.
+  constexpr double kHessianTolerance = 1e-6;  // relative, Frobenius
+  Bent b;
+  BeamState strong = b.state;  // relative node rotations of ~0.3–1 rad, compressed elements
+  for (std::size_t i = 0; i < strong.rotation.size(); ++i)
+    strong.rotation[i] = exp_map(Eigen::Vector3d(0.3 * static_cast<double>(i), -0.2, 0.25 * static_cast<double>(i % 2))) * strong.rotation[i];
+  strong.position[1] -= 0.05 * (strong.position[1] - strong.position[0]);
+  BeamState gentle = b.state;  // nearly straight: relative rotations below 0.01 rad
+  for (std::size_t i = 0; i < gentle.rotation.size(); ++i) {
+    gentle.position[i] = Eigen::Vector3d(0.5 * static_cast<double>(i), 0.001 * static_cast<double>(i * i), 0);
+    gentle.rotation[i] = exp_map(Eigen::Vector3d(0.002 * static_cast<double>(i), 0, 0.004 * static_cast<double>(i)));
+  }
+  gentle.position[4] = gentle.position[2] + 0.45 * (exp_map(Eigen::Vector3d(0, 0, 1.0)) * Eigen::Vector3d::UnitX());
+  int indefinite = 0;
+  for (const BeamState* state : {&b.state, &strong, &gentle})
+    for (std::size_t k = 0; k < b.tree.elements().size(); ++k) {
+      const BeamElement& e = b.tree.elements()[k];
+      BeamTree single(b.tree.node_count(), {e}, b.tree.material());
+      Eigen::SparseMatrix<double> H;
+      single.exact_stiffness(*state, H);
+      const Eigen::MatrixXd Hd(H);
+      Eigen::Matrix<double, 12, 12> He;
+      for (int i = 0; i < 12; ++i)
+        for (int j = 0; j < 12; ++j)
+          He(i, j) = Hd(6 * (i < 6 ? e.a : e.b) + i % 6, 6 * (j < 6 ? e.a : e.b) + j % 6);
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 12, 12>> eig(He);
+      if (eig.eigenvalues().minCoeff() < -1e-6 * eig.eigenvalues().cwiseAbs().maxCoeff()) ++indefinite;
+      const Eigen::Matrix<double, 12, 12> projected =
+          eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose();
+      BeamTree::ElementTangent t;
+      b.tree.element_tangent(k, *state, t);
+      EXPECT_LT((t.K - projected).norm(), kHessianTolerance * projected.norm()) << "element " << k;
+    }
+  EXPECT_GT(indefinite, 0);  // the case the projection is for was exercised
+}
+
 TEST(Beam, ResultsAreTheSameInSIAndInMicronPiconewtonUnits) {
   // The same cantilever in µm/pN (E = 1 kPa = 1e3 pN/µm²) and in m/N (E = 1e3 Pa).
   BeamMaterial um, si;
