@@ -253,6 +253,7 @@ StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::
                    std::vector<FilopodiumBody> filopodia, const StepLoads& loads, const StepSettings& settings) {
   CoupledSystem system(body, x0, v0, std::move(filopodia), settings.coupling);
   const BodySurface surface = body_surface(body);
+  const std::vector<double> face_pressure = face_pressures(body, surface, loads.pressure);
   const auto handle_ids = handle_vertices(body);
   // The handle's rest centroid and its current rigid pose.
   Eigen::Vector3d rest_c = Eigen::Vector3d::Zero();
@@ -275,7 +276,7 @@ StepResult advance(const TetBody& body, const Eigen::VectorXd& x0, const Eigen::
     const Eigen::Matrix3d R = exp_map(s * loads.rotation) * R_start;
     for (std::size_t k = 0; k < handle_ids.size(); ++k)
       h.targets[k] = c + R * (body.rest_vertices()[static_cast<std::size_t>(handle_ids[k])] - rest_c);
-    f = pressure_forces(body, surface, loads.pressure, x);
+    f = pressure_forces(surface, face_pressure, x);
     progress.update(static_cast<std::int64_t>(std::llround(s * dt * 1000.0)));
   }, handle, settings.first_step_s);
   StepResult result;

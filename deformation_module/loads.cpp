@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <stdexcept>
 
 #include "common/error.h"
 #include "common/rng.h"
@@ -62,15 +63,28 @@ PressureField draw_pressure_field(const TetBody& body, const BodySurface& surfac
   return f;
 }
 
-Eigen::VectorXd pressure_forces(const TetBody& body, const BodySurface& surface, const PressureField& field,
-                                const Eigen::VectorXd& x) {
-  Eigen::VectorXd f = Eigen::VectorXd::Zero(x.size());
-  if (field.centres.empty()) return f;
+std::vector<double> face_pressures(const TetBody& body, const BodySurface& surface, const PressureField& field) {
+  std::vector<double> p(surface.faces.size(), 0.0);
+  if (field.centres.empty()) return p;
   const auto& X = body.rest_vertices();
-  for (const auto& face : surface.faces) {
+  for (std::size_t i = 0; i < surface.faces.size(); ++i) {
+    const auto& face = surface.faces[i];
+    p[i] = field.at((X[face[0]] + X[face[1]] + X[face[2]]) / 3.0);
+  }
+  return p;
+}
+
+Eigen::VectorXd pressure_forces(const BodySurface& surface, const std::vector<double>& face_pressure,
+                                const Eigen::VectorXd& x) {
+  if (face_pressure.size() != surface.faces.size())
+    throw std::invalid_argument("pressure_forces: one pressure per surface face expected");
+  Eigen::VectorXd f = Eigen::VectorXd::Zero(x.size());
+  for (std::size_t i = 0; i < surface.faces.size(); ++i) {
+    const auto& face = surface.faces[i];
+    const double p = face_pressure[i];
+    if (p == 0.0) continue;
     const Eigen::Vector3d a = x.segment<3>(3 * face[0]), b = x.segment<3>(3 * face[1]), c = x.segment<3>(3 * face[2]);
     const Eigen::Vector3d area_normal = 0.5 * (b - a).cross(c - a);  // |.| = area, outward
-    const double p = field.at((X[face[0]] + X[face[1]] + X[face[2]]) / 3.0);
     const Eigen::Vector3d share = -p * area_normal / 3.0;
     for (auto v : face) f.segment<3>(3 * v) += share;
   }

@@ -40,9 +40,14 @@ struct PressureField {
 PressureField draw_pressure_field(const TetBody& body, const BodySurface& surface, double magnitude_pn_per_um2,
                                   std::uint64_t seed, std::int64_t step, int bump_count = 6);
 
+/// p(X_face) of every face of `surface` [pN/µm²], X_face its rest centroid. A function of the rest
+/// shape only: made once per field, not at every internal step (it was ~5 % of a step's work).
+std::vector<double> face_pressures(const TetBody& body, const BodySurface& surface, const PressureField& field);
+
 /// Nodal forces (3n, pN) of the pressure on the current surface at positions x: each face gets
-/// −p(X_face) · n · area (current normal and area), a third to each of its vertices.
-Eigen::VectorXd pressure_forces(const TetBody& body, const BodySurface& surface, const PressureField& field,
+/// −p_face · n · area (current normal and area), a third to each of its vertices; p_face from
+/// face_pressures.
+Eigen::VectorXd pressure_forces(const BodySurface& surface, const std::vector<double>& face_pressure_pn_per_um2,
                                 const Eigen::VectorXd& x);
 
 /// The prescribed displacement of the cell centroid from its initial position, per global step.

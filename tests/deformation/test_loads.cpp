@@ -71,7 +71,7 @@ TEST(Loads, PressurePeaksAtPcbAndAUniformPressureHasNoNetForce) {
   uniform.amplitudes = {100.0};
   uniform.width_um = 1e6;  // flat over the body
   const Eigen::VectorXd x = b.rest_positions();
-  const Eigen::VectorXd F = pressure_forces(b, s, uniform, x);
+  const Eigen::VectorXd F = pressure_forces(s, face_pressures(b, s, uniform), x);
   Eigen::Vector3d net = Eigen::Vector3d::Zero();
   double work = 0.0;
   for (int i = 0; i < b.vertex_count(); ++i) {
