@@ -18,10 +18,10 @@
 // (nodally exact for end loads, any element count). Large rotations are exact in the kinematics.
 //
 // The internal force is the exact gradient Gᵀ K_n d, G = ∂d/∂q in closed form (the frame's
-// rotation rate and the inverse left Jacobian of SO(3), element_kinematics; checked against
-// differences of d in tests/deformation/test_beam.cpp). The stiffness for the implicit step is the exact
-// Hessian, material part Gᵀ K_n G plus geometric part Σ_i (K_n d)_i ∂²d_i/∂q² (the latter by
-// forward differences of the exact G), made positive semi-definite per element by taking the
+// rotation rate and the inverse left Jacobian of SO(3), element_kinematics). The stiffness for
+// the implicit step is the exact Hessian, material part Gᵀ K_n G plus geometric part
+// Σ_i (K_n d)_i ∂²d_i/∂q², also in closed form (both checked against central differences in
+// tests/deformation/test_beam.cpp), made positive semi-definite per element by taking the
 // absolute value of its negative eigenvalues (from compression or large end moments). Clamping
 // them to zero instead leaves directions held only by the medium's drag, along which a step can
 // fling the filopodium (363 internal steps at the smallest h in one phospho-defective frame,
