@@ -67,36 +67,11 @@ Matrix3d cofactor(const Matrix3d& X) {
 /// from 1 by 1e-2 or more at the start and while an iteration changes X by 1e-2 or more
 /// (Higham 1986 §3; a cube root less per iteration, for the ~86 K decompositions of a frame).
 /// Falls back to the SVD for det F ≤ 0 or if it has not converged in 30 iterations.
-Polar polar_decomposition(const Matrix3d& F) {
-  const Matrix3d C0 = cofactor(F);
-  const double det0 = F.col(0).dot(C0.col(0));
-  if (!(det0 > 0)) return polar_svd(F);
-  Matrix3d X = F;
-  Matrix3d C = C0;
-  double det = det0;
-  bool scaled = std::abs(det0 - 1) >= 1e-2;  // the scaling only helps far from a rotation
-  for (int it = 0; it < 30; ++it) {
-    const double gamma = scaled ? 1 / std::cbrt(det) : 1.0;
-    const double inverse = 1.0 / (gamma * det);  // one division, not nine
-    const Matrix3d Xn = 0.5 * (gamma * X + inverse * C);
-    const double change = (Xn - X).lpNorm<Eigen::Infinity>();
-    X = Xn;
-    scaled = change >= 1e-2;
-    if (change < 1e-9) {
-      // Quadratic convergence: the error of X is now far below 1e-15.
-      const Matrix3d S = X.transpose() * F;
-      return {X, S.trace() - 3, (F - X).squaredNorm()};
-    }
-    C = cofactor(X);
-    det = X.col(0).dot(C.col(0));
-  }
-  return polar_svd(F);
-}
-
-/// polar_decomposition of F[0..N) at once, lane by lane the same operations (bit-identical
-/// results): the lanes' independent dependency chains interleave, and the exit of one Newton loop
-/// no longer stalls the next decomposition. 4 lanes: 25–30 % less time per tetrahedron than one
-/// at a time on the presets' small strains.
+///
+/// N decompositions at once, F[0..N) into out[0..N), each lane the same operations as alone
+/// (so the results do not depend on N): the lanes' independent dependency chains interleave, and
+/// the exit of one Newton loop no longer stalls the next decomposition (4 lanes: 25–30 % less
+/// time per tetrahedron than one at a time on the presets' small strains).
 template <int N>
 void polar_decompositions(const Matrix3d* F, Polar* out) {
   Matrix3d X[N], C[N];
@@ -135,6 +110,13 @@ void polar_decompositions(const Matrix3d* F, Polar* out) {
     }
   for (int l = 0; l < N; ++l)
     if (!done[l]) out[l] = polar_svd(F[l]);
+}
+
+/// One decomposition (polar_decompositions above).
+Polar polar_decomposition(const Matrix3d& F) {
+  Polar p;
+  polar_decompositions<1>(&F, &p);
+  return p;
 }
 
 }  // namespace
