@@ -31,12 +31,17 @@ Eigen::Vector3d log_relative(const Eigen::Matrix3d& E, const Eigen::Matrix3d& F)
   return w * (std::atan2(s, c) / s);
 }
 
-/// J_l⁻¹(θ) = I − ½[θ]ₓ + (1/t² − (1 + cos t)/(2t sin t)) [θ]ₓ², t = |θ|: the derivative of
-/// log(exp([φ]ₓ) exp([θ]ₓ)) in φ at φ = 0 (the inverse left Jacobian of SO(3)).
+/// β(t) = 1/t² − (1 + cos t)/(2t sin t), J_l⁻¹'s coefficient of [θ]ₓ² (below).
+double inverse_left_jacobian_coefficient(double t) {
+  const double t2 = t * t;
+  return t < kJacobianSeriesAngle ? 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
+                                  : 1.0 / t2 - (1.0 + std::cos(t)) / (2.0 * t * std::sin(t));
+}
+
+/// J_l⁻¹(θ) = I − ½[θ]ₓ + β(|θ|) [θ]ₓ²: the derivative of log(exp([φ]ₓ) exp([θ]ₓ)) in φ at
+/// φ = 0 (the inverse left Jacobian of SO(3)).
 Eigen::Matrix3d inverse_left_jacobian(const Eigen::Vector3d& theta) {
-  const double t2 = theta.squaredNorm(), t = std::sqrt(t2);
-  const double beta = t < kJacobianSeriesAngle ? 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
-                                               : 1.0 / t2 - (1.0 + std::cos(t)) / (2.0 * t * std::sin(t));
+  const double beta = inverse_left_jacobian_coefficient(theta.norm());
   const Eigen::Matrix3d T = hat(theta);
   return Eigen::Matrix3d::Identity() - 0.5 * T + beta * (T * T);
 }
@@ -65,7 +70,7 @@ namespace {
 using Matrix12d = Eigen::Matrix<double, 12, 12>;
 using Matrix3x12d = Eigen::Matrix<double, 3, 12>;
 
-/// β'(t)/t for J_l⁻¹'s coefficient β(t) = 1/t² − (1 + cos t)/(2t sin t) (series below 0.1 rad,
+/// β'(t)/t for J_l⁻¹'s coefficient β (inverse_left_jacobian_coefficient; series below 0.1 rad,
 /// where the closed form cancels to ~1e-9 relative).
 double inverse_left_jacobian_slope(double t) {
   const double t2 = t * t;
@@ -172,8 +177,7 @@ struct ElementFrame {
       const Eigen::Vector3d fn = f.segment<3>(1 + 3 * node);
       // y = J_l⁻¹(θ)ᵀ f = f + ½ θ × f + β (θ(θ·f) − t² f) and its derivative in θ.
       const double t2 = theta.squaredNorm(), t = std::sqrt(t2);
-      const double beta = t < kJacobianSeriesAngle ? 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
-                                                   : 1.0 / t2 - (1.0 + std::cos(t)) / (2.0 * t * std::sin(t));
+      const double beta = inverse_left_jacobian_coefficient(t);
       const double tf = theta.dot(fn);
       const Eigen::Vector3d y = fn + 0.5 * theta.cross(fn) + beta * (theta * tf - t2 * fn);
       const Eigen::Matrix3d dy = -0.5 * hat(fn) +
