@@ -197,7 +197,7 @@ struct ElementFrame {
       K.middleRows<3>(0) += Dv;
       K.middleRows<3>(6) -= Dv;
       const double c = y(0) / (2.0 * n3);
-      // ∂(f_n2 × e3) = δθ_n × f_n2 × e3 + f_n2 × δe3; the first is [e3]ₓ[f_n2]ₓ δθ_n.
+      // δ(f_n2 × e3) = (δθ_n × f_n2) × e3 + f_n2 × δe3, the first [e3]ₓ[f_n2]ₓ δθ_n.
       K.middleRows<3>(3) -= c * hat(Fa.col(1)) * De3 - (c / n3) * fa_e3 * Dn3;
       K.middleRows<3>(9) -= c * hat(Fb.col(1)) * De3 - (c / n3) * fb_e3 * Dn3;
       K.block<3, 3>(3, 3) -= c * hat(e3) * hat(Fa.col(1));
