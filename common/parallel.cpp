@@ -88,11 +88,15 @@ class Pool {
         // Spin a little before sleeping: loops often follow each other within a fraction of a
         // millisecond (an internal step of the deformation module runs four), and on a VM a
         // sleeping helper's wake-up costs tens of µs (futex, inter-processor interrupt) before
-        // it takes any item.
+        // it takes any item. The spinning yields now and then, so that with more threads than
+        // cores (FILOGEN_THREADS above the CPUs) it does not keep the caller from its core.
         lock.unlock();
         const auto until = std::chrono::steady_clock::now() + kSpinBeforeSleeping;
-        while (published_.load(std::memory_order_acquire) == seen && std::chrono::steady_clock::now() < until)
+        for (unsigned spins = 1;
+             published_.load(std::memory_order_acquire) == seen && std::chrono::steady_clock::now() < until; ++spins) {
           cpu_relax();
+          if (spins % 64 == 0) std::this_thread::yield();
+        }
         lock.lock();
       }
       wake_.wait(lock, [&] { return generation_ != seen && taken_ < wanted_; });
