@@ -151,6 +151,15 @@ std::vector<bool> tree_tips(const StepProblem& problem) {
   return tip;
 }
 
+/// The largest distance between the tips' positions in `a` and in `b` (tree_positions order).
+double tip_max_distance(const std::vector<Eigen::Vector3d>& a, const std::vector<Eigen::Vector3d>& b,
+                        const std::vector<bool>& tips) {
+  double d = 0.0;
+  for (std::size_t i = 0; i < tips.size(); ++i)
+    if (tips[i]) d = std::max(d, (a[i] - b[i]).norm());
+  return d;
+}
+
 struct Stats {
   double max = 0.0, rms = 0.0;
 };
@@ -211,9 +220,7 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
   const Run ref = simulate(problem, with_step(base, reference_h_s, BodyFactorization::per_internal_step), 1);
   const auto start_nodes = tree_positions(problem, problem.beams, problem.x0);
   const auto tips = tree_tips(problem);
-  double tip_max = 0.0;
-  for (std::size_t i = 0; i < tips.size(); ++i)
-    if (tips[i]) tip_max = std::max(tip_max, (ref.nodes[i] - start_nodes[i]).norm());
+  const double tip_max = tip_max_distance(ref.nodes, start_nodes, tips);
   const Stats body_motion = vertex_stats(ref.result.x, problem.x0);
   std::printf("  reference h = %g s, per_internal_step: %.2f s wall, %lld steps (%lld redone), %zu tree nodes of %zu "
               "filopodia, %d body vertices\n",
@@ -289,9 +296,7 @@ void beam_length_table(const Params& params, const h5::Reader& geometry, const h
     const StepProblem problem = problem_for(length);
     const Run r = simulate(problem, problem.settings, repeats);
     const Stats node = point_stats(r.nodes, ref.nodes);
-    double tip_max = 0.0;
-    for (std::size_t i = 0; i < tips.size(); ++i)
-      if (tips[i]) tip_max = std::max(tip_max, (r.nodes[i] - ref.nodes[i]).norm());
+    const double tip_max = tip_max_distance(r.nodes, ref.nodes, tips);
     const Stats body = vertex_stats(r.result.x, ref.result.x);
     std::printf("  %11g  %8zu  %8.3f  %7.3f  %6lld  %11.2e  %11.2e  %11.2e  %11.2e\n", length, elements(problem), r.wall_s,
                 r.cpu_s, static_cast<long long>(r.result.report.steps), node.max, node.rms, tip_max, body.max);

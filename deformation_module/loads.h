@@ -41,7 +41,7 @@ PressureField draw_pressure_field(const TetBody& body, const BodySurface& surfac
                                   std::uint64_t seed, std::int64_t step, int bump_count = 6);
 
 /// p(X_face) of every face of `surface` [pN/µm²], X_face its rest centroid. A function of the rest
-/// shape only: made once per field, not at every internal step (it was ~5 % of a step's work).
+/// shape only: made once per field, not at every internal step (it was ~2 % of a frame's time).
 std::vector<double> face_pressures(const TetBody& body, const BodySurface& surface, const PressureField& field);
 
 /// Nodal forces (3n, pN) of the pressure on the current surface at positions x: each face gets
