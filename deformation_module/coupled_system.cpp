@@ -656,9 +656,10 @@ IntegrationReport CoupledSystem::integrate(double duration, const LoadFunction& 
     }
     const double badness = std::max({r.beam_rotation_change_rad / kBeamRotationLimitRad,
                                       r.beam_stretch_change / kBeamStretchLimit, r.body_displacement_um / body_limit_um});
-    // The indicators grow like h² (a linearization error), so the next step is sized for
-    // badness ≈ 0.8, within [¼, 4]× the last one.
-    const double resize = std::clamp(0.9 / std::sqrt(std::max(badness, 1e-12)), 0.25, 4.0);
+    // The indicators are changes over the step (a rotation rate, a stretch rate, a velocity
+    // times h), so they grow like h, and the next step is sized for badness ≈ 0.8, within
+    // [¼, 4]× the last one.
+    const double resize = std::clamp(0.8 / std::max(badness, 1e-12), 0.25, 4.0);
     log::debug("internal step t = {:.3f} s, h = {:.3f} s: beam rotation {:.3f} rad, stretch {:.4f}, body {:.3f} um -> badness {:.2f}",
                t, h_try, r.beam_rotation_change_rad, r.beam_stretch_change, r.body_displacement_um, badness);
     if (!(badness <= 1.0) && h_try > h_nominal * kSmallestStepFraction) {

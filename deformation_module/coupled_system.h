@@ -157,8 +157,12 @@ class CoupledSystem {
   /// changed a beam element's deformational rotation by more than 0.5 rad or its stretch by more
   /// than 5%, or moved a body vertex by more than 5% of the body's equivalent radius — the
   /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
-  /// out in one step, a fast turn). The indicators scale like h², so each next (or retried) step
-  /// is sized for 0.8 of the limits, between ¼ and 4 times the last, never above the nominal h.
+  /// out in one step, a fast turn). The indicators are changes over the step, so they scale like
+  /// h (while h is short against the motion; less once it relaxes within the step), and each
+  /// next (or retried) step is sized for 0.8 of the limits, between ¼ and 4 times the last, never
+  /// above the nominal h. (Sized as if they scaled like h², the steps after a change of the
+  /// loads grew only ~2× per step: 14.8 against 12.8 internal steps per phospho-defective frame
+  /// for a worst tree-node error after ΔT of 0.113 against 0.092 µm, docs/deformation.md.)
   /// At h = nominal/4096 a step is taken whatever the indicators (counted in forced_steps).
   /// `first_step_s` > 0: the first internal step tried (at most the nominal h), e.g. the first
   /// accepted step of the previous interval. After the tip forces change, filopodia relax within
