@@ -263,6 +263,41 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
   }
 }
 
+// ---- the preset over several steps ---------------------------------------------------------
+
+/// The preset setting on several steps of the pipeline, each against its own reference (h_ref,
+/// per_internal_step): the error after ΔT depends on what the step does (on the presets the worst
+/// of these steps had 5–10× the error of the calmest), so one step's table does not show it.
+void preset_steps_table(const Pipeline& pl, const std::vector<int>& steps, double reference_h_s) {
+  const Params params = load_params(pl.params);
+  std::printf("  %5s  %6s  %6s  %8s  %11s  %11s  %11s  %13s\n", "step", "steps", "redone", "wall [s]", "node max um",
+              "node RMS um", "body max um", "ref. tips um");
+  Stats worst;
+  double rms_sum = 0.0, steps_sum = 0.0;
+  for (int step : steps) {
+    const h5::Reader geometry(pl.file(step, "geometry.h5"), FileKind::geometry);
+    const h5::Reader previous(pl.file(step - 1, "deformation.h5"), FileKind::deformation);
+    StepProblem problem = load_step_problem(params, geometry, &previous, step);
+    problem.settings.coupling.factor_cache_dir = pl.dir / "cache";
+    const Run ref = simulate(problem, with_step(problem.settings, reference_h_s, BodyFactorization::per_internal_step), 1);
+    const Run r = simulate(problem, problem.settings, 1);
+    const Stats node = point_stats(r.nodes, ref.nodes);
+    const Stats body = vertex_stats(r.result.x, ref.result.x);
+    const double tips = tip_max_distance(ref.nodes, tree_positions(problem, problem.beams, problem.x0), tree_tips(problem));
+    std::printf("  %5d  %6lld  %6lld  %8.3f  %11.2e  %11.2e  %11.2e  %13.3f\n", step,
+                static_cast<long long>(r.result.report.steps), static_cast<long long>(r.result.report.rejected_steps),
+                r.wall_s, node.max, node.rms, body.max, tips);
+    worst.max = std::max(worst.max, node.max);
+    rms_sum += node.rms;
+    steps_sum += static_cast<double>(r.result.report.steps);
+    std::fflush(stdout);
+  }
+  const auto n = static_cast<double>(steps.size());
+  std::printf("  over these steps: %.1f internal steps per frame, worst node error %.2e um, mean node RMS %.2e um "
+              "(reference h = %g s, per_internal_step; ref. tips: the reference's largest tip motion over the step)\n",
+              steps_sum / n, worst.max, rms_sum / n, reference_h_s);
+}
+
 // ---- beam element length ------------------------------------------------------------------
 
 /// The same step with the filopodia discretized by beam elements of each length (the preset's
@@ -572,6 +607,15 @@ int main(int argc, char** argv) {
                 "displacement x - X and deformation (rigid fit of the samples removed) against the finest mesh\n",
                 presets[k].name);
     mesh_size_table(params, problem, sizes_um, reference_size_um, repeats);
+    std::fflush(stdout);
+
+    std::vector<int> steps;
+    for (int step : {3, 6, 12, 20, 28})
+      if (step <= frames) steps.push_back(step);
+    std::printf("\nThe preset setting over several steps, %s (h = %g s, %s): internal steps and the error after ΔT, "
+                "each step against its own reference\n",
+                presets[k].name, params.deformation.internal_step_s, params.deformation.body_factorization.c_str());
+    preset_steps_table(pl, steps.empty() ? std::vector<int>{frames} : steps, quick ? 0.2 : 0.1);
     std::fflush(stdout);
   }
   if (keep)
