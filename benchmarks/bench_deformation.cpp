@@ -82,6 +82,15 @@ struct Pipeline {
     return bench::module_wall_s(m, run, std::move(args));
   }
   fs::path file(int step, const char* name) const { return dir / fmt::format("{:04d}", step) / name; }
+  /// Step `step` of this pipeline (its geometry.h5 and the previous deformation.h5) as the module
+  /// would simulate it with `params`, the rest-state factor cached in this pipeline's cache folder.
+  StepProblem problem(const Params& params, int step) const {
+    const h5::Reader geometry(file(step, "geometry.h5"), FileKind::geometry);
+    const h5::Reader previous(file(step - 1, "deformation.h5"), FileKind::deformation);
+    StepProblem p = load_step_problem(params, geometry, &previous, step);
+    p.settings.coupling.factor_cache_dir = dir / "cache";
+    return p;
+  }
   void init() {
     fs::create_directories(file(0, "x").parent_path());
     call(Module::geometry, geometry::run, {"--step", "0", "--init", "--out", file(0, "geometry.h5").string()});
@@ -268,17 +277,13 @@ void internal_step_table(const StepProblem& problem, const std::vector<double>& 
 /// The preset setting on several steps of the pipeline, each against its own reference (h_ref,
 /// per_internal_step): the error after ΔT depends on what the step does (on the presets the worst
 /// of these steps had 5–10× the error of the calmest), so one step's table does not show it.
-void preset_steps_table(const Pipeline& pl, const std::vector<int>& steps, double reference_h_s) {
-  const Params params = load_params(pl.params);
+void preset_steps_table(const Params& params, const Pipeline& pl, const std::vector<int>& steps,
+                        double reference_h_s) {
   std::printf("  %5s  %6s  %6s  %8s  %11s  %11s  %11s  %13s\n", "step", "steps", "redone", "wall [s]", "node max um",
               "node RMS um", "body max um", "ref. tips um");
-  Stats worst;
-  double rms_sum = 0.0, steps_sum = 0.0;
+  double worst_um = 0.0, rms_sum = 0.0, steps_sum = 0.0;
   for (int step : steps) {
-    const h5::Reader geometry(pl.file(step, "geometry.h5"), FileKind::geometry);
-    const h5::Reader previous(pl.file(step - 1, "deformation.h5"), FileKind::deformation);
-    StepProblem problem = load_step_problem(params, geometry, &previous, step);
-    problem.settings.coupling.factor_cache_dir = pl.dir / "cache";
+    const StepProblem problem = pl.problem(params, step);
     const Run ref = simulate(problem, with_step(problem.settings, reference_h_s, BodyFactorization::per_internal_step), 1);
     const Run r = simulate(problem, problem.settings, 1);
     const Stats node = point_stats(r.nodes, ref.nodes);
@@ -287,7 +292,7 @@ void preset_steps_table(const Pipeline& pl, const std::vector<int>& steps, doubl
     std::printf("  %5d  %6lld  %6lld  %8.3f  %11.2e  %11.2e  %11.2e  %13.3f\n", step,
                 static_cast<long long>(r.result.report.steps), static_cast<long long>(r.result.report.rejected_steps),
                 r.wall_s, node.max, node.rms, body.max, tips);
-    worst.max = std::max(worst.max, node.max);
+    worst_um = std::max(worst_um, node.max);
     rms_sum += node.rms;
     steps_sum += static_cast<double>(r.result.report.steps);
     std::fflush(stdout);
@@ -295,7 +300,7 @@ void preset_steps_table(const Pipeline& pl, const std::vector<int>& steps, doubl
   const auto n = static_cast<double>(steps.size());
   std::printf("  over these steps: %.1f internal steps per frame, worst node error %.2e um, mean node RMS %.2e um "
               "(reference h = %g s, per_internal_step; ref. tips: the reference's largest tip motion over the step)\n",
-              steps_sum / n, worst.max, rms_sum / n, reference_h_s);
+              steps_sum / n, worst_um, rms_sum / n, reference_h_s);
 }
 
 // ---- beam element length ------------------------------------------------------------------
@@ -304,15 +309,12 @@ void preset_steps_table(const Pipeline& pl, const std::vector<int>& steps, doubl
 /// internal step and factorization), against the finest: errors over every tree node (the
 /// beam nodes and the nodes interpolated between them, filopodium_model.h), over the branch tips
 /// alone, and over the body vertices.
-void beam_length_table(const Params& params, const h5::Reader& geometry, const h5::Reader& previous, int step,
-                       const fs::path& cache_dir, const std::vector<double>& lengths_um, double reference_um,
-                       int repeats) {
+void beam_length_table(const Params& params, const Pipeline& pl, int step, const std::vector<double>& lengths_um,
+                       double reference_um, int repeats) {
   auto problem_for = [&](double length_um) {
     Params p = params;
     p.deformation.beam_element_length_um = length_um;
-    StepProblem problem = load_step_problem(p, geometry, &previous, step);
-    problem.settings.coupling.factor_cache_dir = cache_dir;
-    return problem;
+    return pl.problem(p, step);
   };
   auto elements = [](const StepProblem& problem) {
     std::size_t n = 0;
@@ -582,10 +584,7 @@ int main(int argc, char** argv) {
     const Pipeline& pl = pipelines[k];
     const Params params = load_params(pl.params);
     // Step 6 of the pipeline: the body has turned and moved away from its rest state.
-    const h5::Reader geometry(pl.file(table_step, "geometry.h5"), FileKind::geometry);
-    const h5::Reader previous(pl.file(table_step - 1, "deformation.h5"), FileKind::deformation);
-    StepProblem problem = load_step_problem(params, geometry, &previous, table_step);
-    problem.settings.coupling.factor_cache_dir = pl.dir / "cache";
+    const StepProblem problem = pl.problem(params, table_step);
 
     std::printf("\nInternal step h, %s, step %d of the pipeline (ΔT = %g s, preset h = %g s, %s): wall time of "
                 "advance() and the error after ΔT against the reference, over filopodium tree nodes and body vertices\n",
@@ -598,8 +597,7 @@ int main(int argc, char** argv) {
                 "advance() and the error after ΔT against the finest length\n",
                 presets[k].name, table_step, params.deformation.beam_element_length_um,
                 params.deformation.internal_step_s, params.deformation.body_factorization.c_str());
-    beam_length_table(params, geometry, previous, table_step, pl.dir / "cache", beam_lengths_um, reference_beam_um,
-                      repeats);
+    beam_length_table(params, pl, table_step, beam_lengths_um, reference_beam_um, repeats);
     std::fflush(stdout);
 
     std::printf("\nBody mesh size, %s: the star body of geometry --init meshed at each size, body only (no "
@@ -615,7 +613,7 @@ int main(int argc, char** argv) {
     std::printf("\nThe preset setting over several steps, %s (h = %g s, %s): internal steps and the error after ΔT, "
                 "each step against its own reference\n",
                 presets[k].name, params.deformation.internal_step_s, params.deformation.body_factorization.c_str());
-    preset_steps_table(pl, steps.empty() ? std::vector<int>{frames} : steps, quick ? 0.2 : 0.1);
+    preset_steps_table(params, pl, steps.empty() ? std::vector<int>{frames} : steps, quick ? 0.2 : 0.1);
     std::fflush(stdout);
   }
   if (keep)
