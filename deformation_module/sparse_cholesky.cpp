@@ -2,8 +2,14 @@
 #include "deformation_module/sparse_cholesky.h"
 
 #include <Eigen/CholmodSupport>
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cstring>
-#include <fstream>
+#include <filesystem>
+#include <utility>
 #include <vector>
 
 #include "common/atomic_file.h"
@@ -30,19 +36,82 @@ void single_threaded_dense_kernels() {
 }
 }  // namespace
 
+/// A read-only private mapping of a whole file (unmapped when destroyed).
+class MappedFile {
+ public:
+  MappedFile() = default;
+  /// Maps `file` with its pages populated; false when it cannot be opened or mapped.
+  bool map(const std::filesystem::path& file) {
+    const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return false;
+    struct stat st {};
+    void* base = MAP_FAILED;
+    if (::fstat(fd, &st) == 0 && st.st_size > 0)
+      base = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+    ::close(fd);
+    if (base == MAP_FAILED) return false;
+    unmap();
+    data_ = static_cast<const char*>(base);
+    bytes_ = static_cast<std::size_t>(st.st_size);
+    return true;
+  }
+  void unmap() {
+    if (data_) ::munmap(const_cast<char*>(data_), bytes_);
+    data_ = nullptr;
+    bytes_ = 0;
+  }
+  ~MappedFile() { unmap(); }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  MappedFile(MappedFile&& o) noexcept : data_(std::exchange(o.data_, nullptr)), bytes_(std::exchange(o.bytes_, 0)) {}
+  MappedFile& operator=(MappedFile&& o) noexcept {
+    if (this != &o) {
+      unmap();
+      data_ = std::exchange(o.data_, nullptr);
+      bytes_ = std::exchange(o.bytes_, 0);
+    }
+    return *this;
+  }
+  const char* data() const { return data_; }
+  std::size_t size() const { return bytes_; }
+
+ private:
+  const char* data_ = nullptr;
+  std::size_t bytes_ = 0;
+};
+
 /// Eigen's CHOLMOD wrapper with access to its factor, to save and restore it.
 class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix<double>, Eigen::Lower> {
  public:
+  CholmodWithFactor() = default;
+  CholmodWithFactor(const CholmodWithFactor&) = delete;
+  CholmodWithFactor& operator=(const CholmodWithFactor&) = delete;
+  ~CholmodWithFactor() { release_values(); }  // before the base class frees the factor
   const cholmod_factor* factor() const { return m_cholmodFactor; }
-  /// Takes ownership of a complete numeric factor `L`, as if factorize() had made it.
-  void adopt(cholmod_factor* L) {
+  /// Takes ownership of a complete numeric factor `L`, as if factorize() had made it. Its values
+  /// L->x may point into `values` (a mapping of a saved factor, read only by the solves), which
+  /// is then kept until release_values().
+  void adopt(cholmod_factor* L, MappedFile values = {}) {
+    release_values();
     if (m_cholmodFactor) cholmod_free_factor(&m_cholmodFactor, &cholmod());
     m_cholmodFactor = L;
+    values_ = std::move(values);
     m_isInitialized = true;
     m_info = Eigen::Success;
     m_analysisIsOk = true;
     m_factorizationIsOk = true;
   }
+  /// Before CHOLMOD frees or refactorizes the factor: values in a mapping are detached from it
+  /// (CHOLMOD must neither free nor write them) and unmapped. The factor cannot solve until the
+  /// next analysis and factorization.
+  void release_values() {
+    if (!values_.data()) return;
+    if (m_cholmodFactor) m_cholmodFactor->x = nullptr;  // cholmod_free ignores a null block
+    values_.unmap();
+  }
+
+ private:
+  MappedFile values_;
 };
 
 struct SparseCholesky::Impl {
@@ -72,6 +141,9 @@ SparseCholesky& SparseCholesky::operator=(SparseCholesky&&) noexcept = default;
 void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::string& what) {
   Impl& s = *impl_;
   const int n = static_cast<int>(A.outerSize());
+  // A loaded factor does not name its pattern (outer is empty): it is analysed afresh, which
+  // frees it, so its mapped values are detached first.
+  s.solver.release_values();
   const bool same = static_cast<int>(s.outer.size()) == n + 1 &&
                     std::equal(s.outer.begin(), s.outer.end(), A.outerIndexPtr()) &&
                     static_cast<long>(s.inner.size()) == A.nonZeros() &&
@@ -91,8 +163,12 @@ void SparseCholesky::factorize(const Eigen::SparseMatrix<double>& A, const std::
 }
 
 namespace {
-constexpr char kFactorMagic[8] = {'F', 'G', 'C', 'H', 'O', 'L', '0', '1'};
+// The file: magic, key, header words, the integer arrays, zero padding to a multiple of 8
+// bytes, the values L->x (so that a mapping of the file holds them aligned).
+constexpr char kFactorMagic[8] = {'F', 'G', 'C', 'H', 'O', 'L', '0', '2'};
 constexpr std::size_t kFactorKeyBytes = 64;
+constexpr std::size_t kHeaderWords = 10;
+constexpr std::size_t aligned_to_double(std::size_t bytes) { return (bytes + sizeof(double) - 1) / sizeof(double) * sizeof(double); }
 
 template <class T>
 void append_array(std::string& out, const void* data, std::size_t count) {
@@ -117,6 +193,7 @@ void SparseCholesky::save(const std::filesystem::path& file, const std::string& 
   append_array<int>(out, L->pi, L->nsuper + 1);
   append_array<int>(out, L->px, L->nsuper + 1);
   append_array<int>(out, L->s, L->ssize);
+  out.resize(aligned_to_double(out.size()), '\0');
   append_array<double>(out, L->x, L->xsize);
   write_file_atomically(file, out);
 }
@@ -124,23 +201,23 @@ void SparseCholesky::save(const std::filesystem::path& file, const std::string& 
 bool SparseCholesky::load(const std::filesystem::path& file, const std::string& key, Eigen::Index rows) {
   Impl& s = *impl_;
   if (s.kind != Kind::body || key.size() != kFactorKeyBytes) return false;
-  std::ifstream in(file, std::ios::binary | std::ios::ate);
-  if (!in) return false;
-  const auto file_size = static_cast<std::uint64_t>(in.tellg());
-  in.seekg(0);
-  constexpr std::size_t kHeaderWords = 10;
-  char magic[sizeof(kFactorMagic)];
-  std::string stored(kFactorKeyBytes, '\0');
+  // The file is mapped, not read: the values (6 MB for the presets' bodies) stay in the page
+  // cache and the solves read them there. Measured per phospho-defective frame (~35 ms): reading
+  // them into the factor's own memory took 0.7-1.3 ms, mapping takes 0.4 ms (3.8 ms against
+  // 0.4 ms without the malloc tunables of common/huge_pages.h, which every module sets).
+  MappedFile mapped;
+  if (!mapped.map(file)) return false;
+  const char* at = mapped.data();
+  const std::size_t head_bytes = sizeof(kFactorMagic) + kFactorKeyBytes + kHeaderWords * sizeof(std::uint64_t);
+  if (mapped.size() < head_bytes || std::memcmp(at, kFactorMagic, sizeof(kFactorMagic)) != 0 ||
+      std::memcmp(at + sizeof(kFactorMagic), key.data(), kFactorKeyBytes) != 0)
+    return false;
   std::uint64_t h[kHeaderWords];
-  in.read(magic, sizeof(magic));
-  in.read(stored.data(), static_cast<std::streamsize>(kFactorKeyBytes));
-  in.read(reinterpret_cast<char*>(h), sizeof(h));
-  if (!in || std::memcmp(magic, kFactorMagic, sizeof(magic)) != 0 || stored != key) return false;
+  std::memcpy(h, at + sizeof(kFactorMagic) + kFactorKeyBytes, sizeof(h));
   const std::uint64_t n = h[0], nsuper = h[2], ssize = h[3], xsize = h[4];
   if (n != static_cast<std::uint64_t>(rows) || h[1] != n || h[8] != 1 || nsuper == 0 || nsuper > n) return false;
-  const std::uint64_t expected = sizeof(magic) + kFactorKeyBytes + sizeof(h) +
-                                 sizeof(int) * (2 * n + 3 * (nsuper + 1) + ssize) + sizeof(double) * xsize;
-  if (file_size != expected) return false;
+  const std::uint64_t values_at = aligned_to_double(head_bytes + sizeof(int) * (2 * n + 3 * (nsuper + 1) + ssize));
+  if (mapped.size() != values_at + sizeof(double) * xsize) return false;
   cholmod_common& c = s.solver.cholmod();
   cholmod_factor* L = cholmod_allocate_factor(n, &c);  // Perm and ColCount of size n
   if (!L) return false;
@@ -159,22 +236,23 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   L->pi = cholmod_malloc(nsuper + 1, sizeof(int), &c);
   L->px = cholmod_malloc(nsuper + 1, sizeof(int), &c);
   L->s = cholmod_malloc(ssize, sizeof(int), &c);
-  L->x = cholmod_malloc(xsize, sizeof(double), &c);
-  auto take = [&](void* to, std::size_t bytes) { in.read(static_cast<char*>(to), static_cast<std::streamsize>(bytes)); };
-  if (L->super && L->pi && L->px && L->s && L->x) {
-    take(L->Perm, n * sizeof(int));
-    take(L->ColCount, n * sizeof(int));
-    take(L->super, (nsuper + 1) * sizeof(int));
-    take(L->pi, (nsuper + 1) * sizeof(int));
-    take(L->px, (nsuper + 1) * sizeof(int));
-    take(L->s, ssize * sizeof(int));
-    take(L->x, xsize * sizeof(double));
-  }
-  if (!L->super || !L->pi || !L->px || !L->s || !L->x || !in) {
+  if (!L->super || !L->pi || !L->px || !L->s) {
     cholmod_free_factor(&L, &c);
     return false;
   }
-  s.solver.adopt(L);
+  const char* from = at + head_bytes;
+  auto take = [&](void* to, std::size_t count) {
+    std::memcpy(to, from, count * sizeof(int));
+    from += count * sizeof(int);
+  };
+  take(L->Perm, n);
+  take(L->ColCount, n);
+  take(L->super, nsuper + 1);
+  take(L->pi, nsuper + 1);
+  take(L->px, nsuper + 1);
+  take(L->s, ssize);
+  L->x = const_cast<char*>(at + values_at);  // read only: CHOLMOD's solves do not write L
+  s.solver.adopt(L, std::move(mapped));
   s.outer.clear();  // the pattern is not known: a later factorize() analyzes its matrix
   s.inner.clear();
   return true;
