@@ -378,13 +378,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
                                   (stiffness_weight(step) * std::max(K_diagonal(i), 1e-300)));
     return worst < kNegligibleInertia;
   };
-  bool refactor;
+  // What the body's solve needs: the rest-state factor (read or made once per interval), or a
+  // factorization of the current matrix.
+  bool use_rest_factor = false, refactor;
   if (may_reuse_rest_factor && scalable(h) && scalable(s.settings.step_s)) {
-    if (!factor.factorized) {
-      lap(s.times.body_assembly);
-      s.use_rest_factor(handle);
-      lap(s.times.body_factorization);
-    }
+    use_rest_factor = !factor.factorized;
     refactor = false;
   } else {
     if (!assembled) assemble();
@@ -394,33 +392,44 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   if (refactor) implicit_euler_system(lo, s.v, h, s.settings.damping, &s.body_A, b);
   else b = implicit_euler_rhs(lo, Kv, s.v, h, s.settings.damping);
   lap(s.times.body_assembly);
-  if (refactor) {
-    factor.rest_state = false;
-    factor.solver.factorize(s.body_A, "cell body");
-    factor.factorized = true;
-    factor.h = h;
-    factor.x_ref = s.x;
-    factor.has_compliance = false;
-    s.analyses = factor.solver.analyses();
-    ++s.factorizations;
-    ++s.times.factorizations;
-  }
-  const double scale = stiffness_weight(factor.h) / stiffness_weight(h);  // A(h)⁻¹ ≈ scale · A(h_f)⁻¹
-  // A reused factor was made in another orientation of the body: A(R x) = R A(x) Rᵀ for a rigid
-  // rotation R (mass, drag and handle springs are isotropic per vertex), so solve in the
-  // factor's frame, A⁻¹ ≈ R_g A_ref⁻¹ R_gᵀ with R_g the body's best-fit rotation since then.
-  // Without this the frozen matrix misses the turn of the weakly held rigid modes and the step
-  // becomes unstable.
-  const Eigen::Matrix3d Rg = best_fit_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
-  Eigen::VectorXd dv = scale * rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
-  lap(s.times.body_factorization);
+
+  // ---- the body's solve beside the filopodia's element tangents -----------------------------
+  // The body's factorization (or the read of the rest-state factor) and solve are one work item
+  // of the loop that computes the element tangents of all filopodia (one item per element,
+  // independent; a filopodium per item left a thread idle behind the longest one): the solve
+  // (0.7 ms per internal step for the presets' bodies, on one thread) no longer leaves the other
+  // core idle. Each item's result depends on it alone, so nothing depends on the threads.
+  Eigen::VectorXd dv;
+  Eigen::Matrix3d Rg;
+  double scale = 1.0, body_solve_s = 0.0;
+  auto solve_body = [&] {
+    const auto start = Clock::now();
+    if (use_rest_factor) s.use_rest_factor(handle);
+    if (refactor) {
+      factor.rest_state = false;
+      factor.solver.factorize(s.body_A, "cell body");
+      factor.factorized = true;
+      factor.h = h;
+      factor.x_ref = s.x;
+      factor.has_compliance = false;
+      s.analyses = factor.solver.analyses();
+      ++s.factorizations;
+      ++s.times.factorizations;
+    }
+    scale = stiffness_weight(factor.h) / stiffness_weight(h);  // A(h)⁻¹ ≈ scale · A(h_f)⁻¹
+    // A reused factor was made in another orientation of the body: A(R x) = R A(x) Rᵀ for a
+    // rigid rotation R (mass, drag and handle springs are isotropic per vertex), so solve in the
+    // factor's frame, A⁻¹ ≈ R_g A_ref⁻¹ R_gᵀ with R_g the body's best-fit rotation since then.
+    // Without this the frozen matrix misses the turn of the weakly held rigid modes and the step
+    // becomes unstable.
+    Rg = best_fit_rotation(s.x, factor.x_ref, body.lumped_volume_um3());
+    dv = scale * rotate_blocks(Rg, factor.solver.solve(rotate_blocks(Rg.transpose(), b)));
+    body_solve_s = std::chrono::duration<double>(Clock::now() - start).count();
+  };
 
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
   const std::size_t m = s.filopodia.size();
   std::vector<Eigen::VectorXd> dq(m);
-  // The element tangents of all filopodia on all threads (elements are independent; a
-  // filopodium per work item left a thread idle behind the longest one), then each filopodium,
-  // a system of its own with its own factorization, on all threads.
   std::vector<std::vector<BeamTree::ElementTangent>> tangents(m);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> elements;  // (filopodium, element)
   for (std::size_t k = 0; k < m; ++k) {
@@ -428,10 +437,12 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     for (std::size_t e = 0; e < tangents[k].size(); ++e)
       elements.emplace_back(static_cast<std::uint32_t>(k), static_cast<std::uint32_t>(e));
   }
-  parallel_for(static_cast<std::int64_t>(elements.size()), s.threads, [&](std::int64_t i) {
-    const auto [k, e] = elements[static_cast<std::size_t>(i)];
+  parallel_for(static_cast<std::int64_t>(elements.size()) + 1, s.threads, [&](std::int64_t i) {
+    if (i == 0) return solve_body();
+    const auto [k, e] = elements[static_cast<std::size_t>(i - 1)];
     s.filopodia[k].tree.element_tangent(e, s.filopodia[k].state, tangents[k][e]);
   });
+  // Then each filopodium, a system of its own with its own factorization, on all threads.
   parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
     const auto k = static_cast<std::size_t>(i);
     FilopodiumBody& f = s.filopodia[k];
@@ -446,8 +457,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
     dq[k] = s.tree_solvers[k].solve(bt);
   });
-
-  lap(s.times.trees);
+  // The body's time is its item's own; the filopodia get the rest of the two loops' wall time.
+  double loops_s = 0.0;
+  lap(loops_s);
+  s.times.body_factorization += body_solve_s;
+  s.times.trees += std::max(0.0, loops_s - body_solve_s);
   CouplingReport report;
   if (m > 0) {
     // ---- constraint violations after the free motion ----------------------------------------
