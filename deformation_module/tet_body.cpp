@@ -191,19 +191,32 @@ struct TetBody::Impl {
     return ds * dm_inv[t];
   }
 
-  /// F_τ and its polar decomposition for every tet.
-  /// On all threads, in blocks of tets (each tet's result depends on it alone).
-  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol) const {
+  static constexpr std::int32_t kBlock = 1024;  ///< tets per work item of the loops over tets
+  /// then(first, last) for the blocks [first, last) of tets, on all threads.
+  template <class F>
+  void for_tet_blocks(F&& then) const {
+    parallel_for((m() + kBlock - 1) / kBlock, threads, [&](std::int64_t b) {
+      const auto first = static_cast<std::int32_t>(b * kBlock);
+      then(first, std::min(m(), first + kBlock));
+    });
+  }
+
+  /// F_τ and its polar decomposition for every tet, then `then(first, last)` on each block of
+  /// tets decomposed. On all threads, in blocks of tets (each tet's result depends on it alone).
+  template <class Then>
+  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol, Then&& then) const {
     Fs.resize(tets.size());
     pol.resize(tets.size());
-    constexpr std::int32_t kBlock = 1024;
-    parallel_for((m() + kBlock - 1) / kBlock, threads, [&](std::int64_t b) {
-      const auto first = static_cast<std::int32_t>(b * kBlock), last = std::min(m(), first + kBlock);
+    for_tet_blocks([&](std::int32_t first, std::int32_t last) {
       for (std::int32_t t = first; t < last; ++t) Fs[t] = deformation_gradient(x, t);
       std::int32_t t = first;
       for (; t + 4 <= last; t += 4) polar_decompositions<4>(&Fs[t], &pol[t]);
       for (; t < last; ++t) pol[t] = polar_decomposition(Fs[t]);
+      then(first, last);
     });
+  }
+  void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol) const {
+    decompose_all(x, Fs, pol, [](std::int32_t, std::int32_t) {});
   }
 
   /// θ̄_n from θ_τ.
@@ -218,25 +231,58 @@ struct TetBody::Impl {
     return th;
   }
 
-  void forces(const std::vector<Matrix3d>& Fs, const std::vector<Polar>& pol, Eigen::VectorXd& g) const {
+  /// Tet t's stress term H = V_τ P D_m⁻ᵀ: its columns are the elastic gradient on vertices 1..3,
+  /// vertex 0 gets minus their sum. `th` is the nodal θ̄ (nodal only, else empty).
+  Matrix3d force_columns(std::int32_t t, const Matrix3d& F, const Polar& pol, const std::vector<double>& th) const {
+    const auto& v = tets[t];
+    const double theta = pol.theta;
+    const Matrix3d& R = pol.R;
+    double c;  // coefficient of R in P
+    if (nodal) {
+      const double p = kappa * 0.25 * (th[v[0]] + th[v[1]] + th[v[2]] + th[v[3]]);
+      c = p - 2 * mu / 3 * theta;
+    } else {
+      c = lambda * theta;
+    }
+    const Matrix3d P = 2 * mu * (F - R) + c * R;
+    return rest_volume[t] * P * dm_inv[t].transpose();
+  }
+  /// g = Σ_τ of the tets' force columns, added in tet order (the same sums on any thread count).
+  void scatter_forces(const std::vector<Matrix3d>& H, Eigen::VectorXd& g) const {
     g.setZero(3 * static_cast<Eigen::Index>(rest.size()));
-    std::vector<double> th;
-    if (nodal) th = nodal_theta(pol);
     for (std::int32_t t = 0; t < m(); ++t) {
       const auto& v = tets[t];
-      const double theta = pol[t].theta;
-      const Matrix3d& R = pol[t].R;
-      double c;  // coefficient of R in P
-      if (nodal) {
-        const double p = kappa * 0.25 * (th[v[0]] + th[v[1]] + th[v[2]] + th[v[3]]);
-        c = p - 2 * mu / 3 * theta;
-      } else {
-        c = lambda * theta;
-      }
-      const Matrix3d P = 2 * mu * (Fs[t] - R) + c * R;
-      const Matrix3d H = rest_volume[t] * P * dm_inv[t].transpose();
-      g.segment<3>(3 * v[0]) -= H.col(0) + H.col(1) + H.col(2);
-      for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H.col(i);
+      g.segment<3>(3 * v[0]) -= H[t].col(0) + H[t].col(1) + H[t].col(2);
+      for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H[t].col(i);
+    }
+  }
+  void forces(const std::vector<Matrix3d>& Fs, const std::vector<Polar>& pol, Eigen::VectorXd& g) const {
+    std::vector<double> th;
+    if (nodal) th = nodal_theta(pol);
+    std::vector<Matrix3d> H(tets.size());
+    for_tet_blocks([&](std::int32_t first, std::int32_t last) {
+      for (std::int32_t t = first; t < last; ++t) H[t] = force_columns(t, Fs[t], pol[t], th);
+    });
+    scatter_forces(H, g);
+  }
+
+  /// Tet t's terms of K·v and of diag K at its rotation R_τ (no nodal term): for each of its
+  /// vertices a, (K_τ v)_a in kv[a] and the diagonal of block (a, a) in diagonal[a].
+  void stiffness_product_terms(std::int32_t t, const Polar& pol, const Eigen::VectorXd& v, std::array<Vector3d, 4>& kv,
+                               std::array<Vector3d, 4>& diagonal) const {
+    const auto& vt = tets[t];
+    std::array<Vector3d, 4> mr;
+    Matrix3d G = Matrix3d::Zero();
+    for (int a = 0; a < 4; ++a) {
+      mr[a] = pol.R * grad_n[t][a];
+      G.noalias() += v.segment<3>(3 * vt[a]) * mr[a].transpose();
+    }
+    const double V = rest_volume[t];
+    const Matrix3d S = V * (mu * (G + G.transpose()) + lambda * G.trace() * Matrix3d::Identity());
+    for (int a = 0; a < 4; ++a) {
+      kv[a] = S * mr[a];
+      // block(a, a)(r, r) = V [μ |m_a|² + (μ + c) m_a[r]²]
+      diagonal[a] = V * (mu * mr[a].squaredNorm() * Vector3d::Ones() + (mu + lambda) * mr[a].cwiseAbs2());
     }
   }
 
@@ -532,34 +578,34 @@ void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, co
   I.check_x(v);
   std::vector<Matrix3d> Fs;
   std::vector<Polar> pol;
-  I.decompose_all(x, Fs, pol);
-  I.forces(Fs, pol, g);
   if (I.nodal) {  // the nodal-pressure term couples two rings of vertices: assembled
+    I.decompose_all(x, Fs, pol);
+    I.forces(Fs, pol, g);
     Eigen::SparseMatrix<double> K;
     I.assemble(pol, K);
     Kv = K * v;
     diagonal = K.diagonal();
     return;
   }
+  // Each tet's terms on all threads with its decomposition, then added up in tet order.
+  std::vector<Matrix3d> H(I.tets.size());
+  std::vector<std::array<Vector3d, 4>> kv(I.tets.size()), diag(I.tets.size());
+  const std::vector<double> no_nodal_theta;
+  I.decompose_all(x, Fs, pol, [&](std::int32_t first, std::int32_t last) {
+    for (std::int32_t t = first; t < last; ++t) {
+      H[t] = I.force_columns(t, Fs[t], pol[t], no_nodal_theta);
+      I.stiffness_product_terms(t, pol[t], v, kv[t], diag[t]);
+    }
+  });
+  I.scatter_forces(H, g);
   const Eigen::Index n3 = 3 * static_cast<Eigen::Index>(I.rest.size());
   Kv.setZero(n3);
   diagonal.setZero(n3);
-  const double mu = I.mu, cvol = I.lambda;
   for (std::int32_t t = 0; t < I.m(); ++t) {
     const auto& vt = I.tets[t];
-    std::array<Vector3d, 4> mr;
-    Matrix3d G = Matrix3d::Zero();
     for (int a = 0; a < 4; ++a) {
-      mr[a] = pol[t].R * I.grad_n[t][a];
-      G.noalias() += v.segment<3>(3 * vt[a]) * mr[a].transpose();
-    }
-    const double V = I.rest_volume[t];
-    const Matrix3d S = V * (mu * (G + G.transpose()) + cvol * G.trace() * Matrix3d::Identity());
-    for (int a = 0; a < 4; ++a) {
-      Kv.segment<3>(3 * vt[a]) += S * mr[a];
-      // block(a, a)(r, r) = V [μ |m_a|² + (μ + c) m_a[r]²]
-      diagonal.segment<3>(3 * vt[a]) +=
-          V * (mu * mr[a].squaredNorm() * Vector3d::Ones() + (mu + cvol) * mr[a].cwiseAbs2());
+      Kv.segment<3>(3 * vt[a]) += kv[t][a];
+      diagonal.segment<3>(3 * vt[a]) += diag[t][a];
     }
   }
 }
