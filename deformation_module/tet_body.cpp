@@ -523,17 +523,19 @@ double TetBody::energy(const Eigen::VectorXd& x) const {
   const Impl& I = *impl_;
   I.check_x(x);
   const double mu = I.mu;
+  std::vector<Matrix3d> Fs;
+  std::vector<Polar> pol;
+  std::vector<double> tet_energy(I.tets.size());
+  I.decompose_all(x, Fs, pol, [&](std::int32_t first, std::int32_t last) {
+    for (std::int32_t t = first; t < last; ++t) {
+      const double theta = pol[t].theta;
+      const double dev2 = pol[t].dev2;
+      tet_energy[t] = I.nodal ? I.rest_volume[t] * mu * (dev2 - theta * theta / 3)
+                              : I.rest_volume[t] * (mu * dev2 + 0.5 * I.lambda * theta * theta);
+    }
+  });
   double e = 0;
-  std::vector<Polar> pol(I.tets.size());
-  for (std::int32_t t = 0; t < I.m(); ++t) {
-    pol[t] = polar_decomposition(I.deformation_gradient(x, t));
-    const double theta = pol[t].theta;
-    const double dev2 = pol[t].dev2;
-    if (I.nodal)
-      e += I.rest_volume[t] * mu * (dev2 - theta * theta / 3);
-    else
-      e += I.rest_volume[t] * (mu * dev2 + 0.5 * I.lambda * theta * theta);
-  }
+  for (const double et : tet_energy) e += et;  // in tet order, on any thread count
   if (I.nodal) {
     const std::vector<double> th = I.nodal_theta(pol);
     for (std::int32_t v = 0; v < I.n(); ++v) e += I.lumped[v] * 0.5 * I.kappa * th[v] * th[v];
