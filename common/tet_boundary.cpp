@@ -30,11 +30,8 @@ std::vector<std::array<std::int32_t, 3>> boundary_faces(const std::vector<std::a
     for (int f = 0; f < 4; ++f) ++begin[static_cast<std::size_t>(key_of(t, f)[0] - lowest) + 1];
   for (std::size_t b = 0; b < buckets; ++b) begin[b + 1] += begin[b];
   struct Face {
-    std::int32_t second, third;  ///< the face's other two vertices, ascending
-    std::uint32_t face;          ///< 4 · tetrahedron + local face
-    bool operator<(const Face& o) const {
-      return second != o.second ? second < o.second : third != o.third ? third < o.third : face < o.face;
-    }
+    std::uint64_t rest;  ///< the face's other two vertices, ascending, as (second << 32) | third
+    std::uint32_t face;  ///< 4 · tetrahedron + local face
   };
   std::vector<Face> faces(4 * tetrahedra.size());
   {
@@ -42,16 +39,25 @@ std::vector<std::array<std::int32_t, 3>> boundary_faces(const std::vector<std::a
     for (std::size_t t = 0; t < tetrahedra.size(); ++t)
       for (int f = 0; f < 4; ++f) {
         const auto k = key_of(t, f);
-        faces[next[static_cast<std::size_t>(k[0] - lowest)]++] = {k[1], k[2], static_cast<std::uint32_t>(4 * t + static_cast<std::size_t>(f))};
+        faces[next[static_cast<std::size_t>(k[0] - lowest)]++] = {
+            static_cast<std::uint64_t>(static_cast<std::uint32_t>(k[1])) << 32 | static_cast<std::uint32_t>(k[2]),
+            static_cast<std::uint32_t>(4 * t + static_cast<std::size_t>(f))};
       }
   }
   std::vector<std::array<std::int32_t, 3>> out;
   for (std::size_t b = 0; b < buckets; ++b) {
     const auto first = faces.begin() + begin[b], last = faces.begin() + begin[b + 1];
-    std::sort(first, last);
+    // Insertion sort by the other two vertices (a bucket holds a few dozen faces); faces with
+    // the same vertices are adjacent after it, in any order.
+    for (auto i = first + (first != last); i < last; ++i) {
+      const Face moving = *i;
+      auto j = i;
+      for (; j != first && (j - 1)->rest > moving.rest; --j) *j = *(j - 1);
+      *j = moving;
+    }
     for (auto i = first; i != last;) {
       auto j = i + 1;
-      while (j != last && j->second == i->second && j->third == i->third) ++j;
+      while (j != last && j->rest == i->rest) ++j;
       if (j - i == 1) {
         const auto& q = tetrahedra[i->face / 4];
         const int* f = kFace[i->face % 4];
