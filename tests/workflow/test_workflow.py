@@ -311,8 +311,9 @@ class Slurm(unittest.TestCase):
                 cluster = LocalSlurm(tmp / "slurm")
                 env = cluster.__enter__()
             except Unavailable as e:
-                print(f"SKIP: no single-node Slurm on localhost: {e}")
-                sys.exit(SKIP)
+                # sys.exit here would be an error of the test (unittest catches SystemExit):
+                # skipped, and main() exits with SKIP when every test of the case was.
+                self.skipTest(f"no single-node Slurm on localhost: {e}")
             try:
                 start = time.monotonic()
                 r = run_snakemake(tmp, tiny_config(tmp), "--profile", str(ARGS.source / "workflow/profiles/slurm"),
@@ -342,6 +343,10 @@ def main() -> int:
     case = {"config": Config, "dry_run": DryRun, "tiny_run": TinyRun, "slurm": Slurm}[ARGS.case]
     result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout).run(
         unittest.defaultTestLoader.loadTestsFromTestCase(case))
+    if result.wasSuccessful() and result.testsRun > 0 and len(result.skipped) == result.testsRun:
+        for _, reason in result.skipped:
+            print(f"SKIP: {reason}")
+        return SKIP
     return 0 if result.wasSuccessful() else 1
 
 
