@@ -397,7 +397,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // The body's factorization (or the read of the rest-state factor) and solve are one work item
   // of the loop that computes the element tangents of all filopodia (one item per element,
   // independent; a filopodium per item left a thread idle behind the longest one): the solve
-  // (0.7 ms per internal step for the presets' bodies, on one thread) no longer leaves the other
+  // (~0.6 ms per internal step for the presets' bodies, on one thread) no longer leaves the other
   // core idle. Each item's result depends on it alone, so nothing depends on the threads.
   Eigen::VectorXd dv;
   Eigen::Matrix3d Rg;

@@ -114,7 +114,9 @@ struct CouplingReport {
 };
 
 /// Where an interval's wall time went [s] (for benchmarks; not written to files, which must be
-/// deterministic).
+/// deterministic). The body's factorization and solve run beside the filopodia's element
+/// tangents (one loop): body_factorization is their own time, trees the rest of that loop's and
+/// the tree factorizations' wall time, so the phases add up to the wall time.
 struct PhaseTimes {
   double body_assembly = 0, body_factorization = 0, trees = 0, coupling = 0, update = 0;
   int factorizations = 0, compliance_updates = 0;  ///< of the body matrix; of A_c⁻¹ H_cᵀ
