@@ -4,6 +4,7 @@
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
 #include <suitesparse/cholmod.h>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -437,14 +438,9 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     for (std::size_t e = 0; e < tangents[k].size(); ++e)
       elements.emplace_back(static_cast<std::uint32_t>(k), static_cast<std::uint32_t>(e));
   }
-  parallel_for(static_cast<std::int64_t>(elements.size()) + 1, s.threads, [&](std::int64_t i) {
-    if (i == 0) return solve_body();
-    const auto [k, e] = elements[static_cast<std::size_t>(i - 1)];
-    s.filopodia[k].tree.element_tangent(e, s.filopodia[k].state, tangents[k][e]);
-  });
-  // Then each filopodium, a system of its own with its own factorization, on all threads.
-  parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
-    const auto k = static_cast<std::size_t>(i);
+  // Each filopodium, a system of its own with its own factorization, is assembled and solved by
+  // the thread that computed its last element tangent (no second loop to wait for).
+  auto solve_filopodium = [&](std::size_t k) {
     FilopodiumBody& f = s.filopodia[k];
     LinearizedObject t;
     t.mass = s.tree_mass[k];
@@ -456,8 +452,18 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     implicit_euler_system(t, f.velocity, h, s.settings.damping, &At, bt);
     s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
     dq[k] = s.tree_solvers[k].solve(bt);
+  };
+  std::vector<std::atomic<std::size_t>> tangents_left(m);
+  for (std::size_t k = 0; k < m; ++k) tangents_left[k] = tangents[k].size();
+  parallel_for(static_cast<std::int64_t>(elements.size()) + 1, s.threads, [&](std::int64_t i) {
+    if (i == 0) return solve_body();
+    const auto [k, e] = elements[static_cast<std::size_t>(i - 1)];
+    s.filopodia[k].tree.element_tangent(e, s.filopodia[k].state, tangents[k][e]);
+    if (--tangents_left[k] == 0) solve_filopodium(k);
   });
-  // The body's time is its item's own; the filopodia get the rest of the two loops' wall time.
+  for (std::size_t k = 0; k < m; ++k)
+    if (tangents[k].empty()) solve_filopodium(k);  // a tree without elements (not made by the models)
+  // The body's time is its item's own; the filopodia get the rest of the loop's wall time.
   double loops_s = 0.0;
   lap(loops_s);
   s.times.body_factorization += body_solve_s;
