@@ -431,6 +431,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // ---- free motion of every filopodium (Eq. 3 with λ = 0) -----------------------------------
   const std::size_t m = s.filopodia.size();
   std::vector<Eigen::VectorXd> dq(m);
+  std::vector<Eigen::MatrixXd> Cf(m);
   std::vector<std::vector<BeamTree::ElementTangent>> tangents(m);
   std::vector<std::pair<std::uint32_t, std::uint32_t>> elements;  // (filopodium, element)
   for (std::size_t k = 0; k < m; ++k) {
@@ -452,6 +453,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     implicit_euler_system(t, f.velocity, h, s.settings.damping, &At, bt);
     s.tree_solvers[k].factorize(At, "filopodium " + std::to_string(f.id));
     dq[k] = s.tree_solvers[k].solve(bt);
+    // Its compliance columns A_φ⁻¹ H_φᵀ (H_φ picks the base node's 6 DoFs), for W and the
+    // corrective motion.
+    Eigen::MatrixXd HfT = Eigen::MatrixXd::Zero(f.tree.dof(), 6);
+    HfT.middleRows<6>(6 * f.base_node()).setIdentity();
+    Cf[k] = s.tree_solvers[k].solve(HfT);
   };
   std::vector<std::atomic<std::size_t>> tangents_left(m);
   for (std::size_t k = 0; k < m; ++k) tangents_left[k] = tangents[k].size();
@@ -573,13 +579,6 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
     Eigen::MatrixXd W = (h * h * scale) * factor.Wc;
     for (Eigen::Index i = 0; i < W.rows(); i += 3)
       for (Eigen::Index j = 0; j < W.cols(); j += 3) W.block<3, 3>(i, j) = Rg * W.block<3, 3>(i, j) * Rg.transpose();
-    std::vector<Eigen::MatrixXd> Cf(m);
-    parallel_for(static_cast<std::int64_t>(m), s.threads, [&](std::int64_t i) {
-      const auto k = static_cast<std::size_t>(i);
-      Eigen::MatrixXd HfT = Eigen::MatrixXd::Zero(s.filopodia[k].tree.dof(), 6);
-      HfT.middleRows<6>(6 * s.filopodia[k].base_node()).setIdentity();
-      Cf[k] = s.tree_solvers[k].solve(HfT);
-    });
     for (std::size_t k = 0; k < m; ++k)
       W.block<6, 6>(6 * k, 6 * k) += h * h * Cf[k].middleRows<6>(6 * s.filopodia[k].base_node());
     // ---- Gauss–Seidel on W λ = δ_free (block 6×6 per base) ------------------------------------
