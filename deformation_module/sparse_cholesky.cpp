@@ -9,6 +9,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -36,49 +37,22 @@ void single_threaded_dense_kernels() {
 }
 }  // namespace
 
-/// A read-only private mapping of a whole file (unmapped when destroyed).
-class MappedFile {
- public:
-  MappedFile() = default;
-  /// Maps `file` with its pages populated; false when it cannot be opened or mapped.
-  bool map(const std::filesystem::path& file) {
-    const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) return false;
-    struct stat st {};
-    void* base = MAP_FAILED;
-    if (::fstat(fd, &st) == 0 && st.st_size > 0)
-      base = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-    ::close(fd);
-    if (base == MAP_FAILED) return false;
-    unmap();
-    data_ = static_cast<const char*>(base);
-    bytes_ = static_cast<std::size_t>(st.st_size);
-    return true;
-  }
-  void unmap() {
-    if (data_) ::munmap(const_cast<char*>(data_), bytes_);
-    data_ = nullptr;
-    bytes_ = 0;
-  }
-  ~MappedFile() { unmap(); }
-  MappedFile(const MappedFile&) = delete;
-  MappedFile& operator=(const MappedFile&) = delete;
-  MappedFile(MappedFile&& o) noexcept : data_(std::exchange(o.data_, nullptr)), bytes_(std::exchange(o.bytes_, 0)) {}
-  MappedFile& operator=(MappedFile&& o) noexcept {
-    if (this != &o) {
-      unmap();
-      data_ = std::exchange(o.data_, nullptr);
-      bytes_ = std::exchange(o.bytes_, 0);
-    }
-    return *this;
-  }
-  const char* data() const { return data_; }
-  std::size_t size() const { return bytes_; }
-
- private:
-  const char* data_ = nullptr;
-  std::size_t bytes_ = 0;
-};
+/// A read-only private mapping of the whole of `file`, its pages populated, unmapped when the last
+/// owner lets go (as common/h5.cpp maps datasets); null when the file cannot be opened or mapped.
+/// `bytes` gets its size.
+std::shared_ptr<const char> map_whole_file(const std::filesystem::path& file, std::size_t& bytes) {
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return nullptr;
+  struct stat st {};
+  void* base = MAP_FAILED;
+  if (::fstat(fd, &st) == 0 && st.st_size > 0)
+    base = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+  ::close(fd);
+  if (base == MAP_FAILED) return nullptr;
+  bytes = static_cast<std::size_t>(st.st_size);
+  return std::shared_ptr<const char>(static_cast<const char*>(base),
+                                     [length = bytes](const char* p) { ::munmap(const_cast<char*>(p), length); });
+}
 
 /// Eigen's CHOLMOD wrapper with access to its factor, to save and restore it.
 class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix<double>, Eigen::Lower> {
@@ -91,7 +65,7 @@ class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix
   /// Takes ownership of a complete numeric factor `L`, as if factorize() had made it. Its values
   /// L->x may point into `values` (a mapping of a saved factor, read only by the solves), which
   /// is then kept until release_values().
-  void adopt(cholmod_factor* L, MappedFile values = {}) {
+  void adopt(cholmod_factor* L, std::shared_ptr<const char> values = nullptr) {
     release_values();
     if (m_cholmodFactor) cholmod_free_factor(&m_cholmodFactor, &cholmod());
     m_cholmodFactor = L;
@@ -105,13 +79,13 @@ class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix
   /// (CHOLMOD must neither free nor write them) and unmapped. The factor cannot solve until the
   /// next analysis and factorization.
   void release_values() {
-    if (!values_.data()) return;
+    if (!values_) return;
     if (m_cholmodFactor) m_cholmodFactor->x = nullptr;  // cholmod_free ignores a null block
-    values_.unmap();
+    values_.reset();
   }
 
  private:
-  MappedFile values_;
+  std::shared_ptr<const char> values_;
 };
 
 struct SparseCholesky::Impl {
@@ -205,11 +179,12 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   // cache and the solves read them there. Measured per phospho-defective frame (~35 ms): reading
   // them into the factor's own memory took 0.7-1.3 ms, mapping takes 0.4 ms (3.8 ms against
   // 0.4 ms without the malloc tunables of common/huge_pages.h, which every module sets).
-  MappedFile mapped;
-  if (!mapped.map(file)) return false;
-  const char* at = mapped.data();
+  std::size_t file_bytes = 0;
+  std::shared_ptr<const char> mapped = map_whole_file(file, file_bytes);
+  if (!mapped) return false;
+  const char* at = mapped.get();
   const std::size_t head_bytes = sizeof(kFactorMagic) + kFactorKeyBytes + kHeaderWords * sizeof(std::uint64_t);
-  if (mapped.size() < head_bytes || std::memcmp(at, kFactorMagic, sizeof(kFactorMagic)) != 0 ||
+  if (file_bytes < head_bytes || std::memcmp(at, kFactorMagic, sizeof(kFactorMagic)) != 0 ||
       std::memcmp(at + sizeof(kFactorMagic), key.data(), kFactorKeyBytes) != 0)
     return false;
   std::uint64_t h[kHeaderWords];
@@ -217,7 +192,7 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   const std::uint64_t n = h[0], nsuper = h[2], ssize = h[3], xsize = h[4];
   if (n != static_cast<std::uint64_t>(rows) || h[1] != n || h[8] != 1 || nsuper == 0 || nsuper > n) return false;
   const std::uint64_t values_at = aligned_to_double(head_bytes + sizeof(int) * (2 * n + 3 * (nsuper + 1) + ssize));
-  if (mapped.size() != values_at + sizeof(double) * xsize) return false;
+  if (file_bytes != values_at + sizeof(double) * xsize) return false;
   cholmod_common& c = s.solver.cholmod();
   cholmod_factor* L = cholmod_allocate_factor(n, &c);  // Perm and ColCount of size n
   if (!L) return false;
