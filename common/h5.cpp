@@ -31,6 +31,30 @@
 namespace filogen::h5 {
 namespace detail {
 
+Handle open_read_only(const std::filesystem::path& file) {
+  std::error_code ec;
+  const auto bytes = std::filesystem::file_size(file, ec);
+  if (!ec && bytes <= kWholeFileReadBytes) {
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    if (fapl.valid() && H5Pset_fapl_core(fapl.get(), 1 << 20, 0) >= 0) {
+      Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose);
+      // HDF5 opens the target of an external link with the driver of the file that holds the
+      // link: a small texture.h5 would read the 32 MB particle file it links to whole. Such a
+      // file is opened again as the others are.
+      bool has_external_link = false;
+      auto visit = [](hid_t, const char*, const H5L_info_t* info, void* found) -> herr_t {
+        if (info->type != H5L_TYPE_EXTERNAL) return 0;
+        *static_cast<bool*>(found) = true;
+        return 1;  // stop
+      };
+      if (f.valid() && H5Lvisit(f.get(), H5_INDEX_NAME, H5_ITER_NATIVE, visit, &has_external_link) >= 0 &&
+          !has_external_link)
+        return f;
+    }
+  }
+  return Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+}
+
 void silence_library_errors() {
   static std::once_flag once;
   std::call_once(once, [] {
@@ -981,9 +1005,8 @@ Reader::Reader(const std::filesystem::path& file, FileKind kind, const std::vect
     if (!impl_->used.count(path)) throw std::logic_error(fmt::format("{} is checked by the caller but not used", path));
   const std::set<std::string> unscanned(checked_by_caller.begin(), checked_by_caller.end());
   values.checked_by_caller = &unscanned;
+  values.keep_open = &impl_->file;
   impl_->summary = detail::validate_file(file, kind, values);
-  impl_->file = Handle(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-  if (!impl_->file.valid()) throw InputError(fmt::format("{}: cannot open the HDF5 file", file.string()));
   const hid_t root = impl_->file.get();
   Provenance& p = impl_->provenance;
   p.module = detail::string_attribute(root, "module").value_or("");

@@ -63,6 +63,12 @@ class Handle {
   Closer closer_ = nullptr;
 };
 
+/// Files up to this size (metadata-dominated: geometry.h5, deformation.h5) are read whole into
+/// memory when opened for reading, by one read instead of one per metadata block (~190 reads for
+/// the two inputs of a deformation step: 2.3 → 1.7 ms to open and validate them).
+inline constexpr std::uintmax_t kWholeFileReadBytes = std::uintmax_t{1} << 20;
+/// Opens `file` read-only (an invalid handle on failure).
+Handle open_read_only(const std::filesystem::path& file);
 /// Turns off HDF5's own error printing: failures are reported by our exceptions.
 void silence_library_errors();
 /// The native memory type of a dtype (strings: variable-length UTF-8).
@@ -205,6 +211,8 @@ struct ValueSource {
   /// reads them (a stricter check than the schema's, e.g. the texture module's particle carriers
   /// against the mesh): kept without scanning them here. Index datasets are always scanned.
   const std::set<std::string>* checked_by_caller = nullptr;
+  /// When set, receives the file validation opened, so the caller reads it without opening it again.
+  Handle* keep_open = nullptr;
 };
 /// validate_file() with the values taken from `values` (same checks, same messages).
 FileSummary validate_file(const std::filesystem::path& file, std::optional<FileKind> kind, const ValueSource& values);

@@ -155,8 +155,8 @@ class Validator {
     std::error_code ec;
     if (!std::filesystem::exists(file_, ec)) fail("file not found");
     if (std::filesystem::is_directory(file_, ec)) fail("is a folder, not an HDF5 file");
-    if (H5Fis_hdf5(file_.c_str()) <= 0) fail("not an HDF5 file (or its header is damaged)");
-    Handle file(H5Fopen(file_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    Handle file = h5::detail::open_read_only(file_);
+    if (!file.valid() && H5Fis_hdf5(file_.c_str()) <= 0) fail("not an HDF5 file (or its header is damaged)");
     if (!file.valid())
       fail("cannot be opened as HDF5: the file is truncated or corrupt (an interrupted write?)");
     const hid_t root = file.get();
@@ -189,6 +189,7 @@ class Validator {
     for (const DatasetSpec& spec : s.datasets) check_dataset(root, spec, summary);
     check_solvers(root, summary);
     summary.dims = dims_;
+    if (values_.keep_open) *values_.keep_open = std::move(file);
     return summary;
   }
 

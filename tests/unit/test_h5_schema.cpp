@@ -1314,6 +1314,34 @@ TEST(H5Writer, LinkedCarriersAreReadThroughTheLinkAndAMissingTargetIsNamed) {
                   "(relative to this file's folder), which cannot be opened");
 }
 
+TEST(H5Reader, SmallFilesAreReadWholeButNotTheTargetsOfTheirLinks) {
+  TempDir dir;
+  write_texture_file(dir.path() / "carriers.h5", {4, 8, 8});
+  write_texture_file(dir.path() / "texture.h5", {4, 8, 8}, dir.path() / "carriers.h5");
+  auto driver_of_file_of = [](hid_t object) {
+    const hid_t file = H5Iget_file_id(object), fapl = H5Fget_access_plist(file);
+    const hid_t driver = H5Pget_driver(fapl);
+    H5Pclose(fapl);
+    H5Fclose(file);
+    return driver;
+  };
+  // A small file without links: read whole (the core driver), one read instead of one per block.
+  const h5::detail::Handle plain = h5::detail::open_read_only(dir.path() / "carriers.h5");
+  ASSERT_TRUE(plain.valid());
+  EXPECT_EQ(driver_of_file_of(plain.get()), H5FD_CORE);
+  // HDF5 would open a link's target with the driver of the file holding the link, reading it
+  // whole however large: a file with external links is opened as a large one is.
+  const h5::detail::Handle linking = h5::detail::open_read_only(dir.path() / "texture.h5");
+  ASSERT_TRUE(linking.valid());
+  EXPECT_NE(driver_of_file_of(linking.get()), H5FD_CORE);
+  const h5::detail::Handle target(H5Dopen2(linking.get(), "/particles/body/tetrahedron", H5P_DEFAULT), H5Dclose);
+  ASSERT_TRUE(target.valid());
+  EXPECT_NE(driver_of_file_of(target.get()), H5FD_CORE);
+  // Both read as before.
+  const h5::Reader r(dir.path() / "texture.h5", FileKind::texture);
+  EXPECT_EQ(r.read<std::int32_t>("/particles/body/tetrahedron").data, (std::vector<std::int32_t>{0, 1, 2}));
+}
+
 // Large uncompressed datasets are mapped from the file, not copied: a view of them has the values
 // read<T>() gives, through an external link too, outlives its Reader, and a bad value in them is
 // still found by validation. Small ones are read.
