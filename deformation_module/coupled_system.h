@@ -107,7 +107,8 @@ struct CouplingReport {
   bool converged = true;
   /// Linearization error indicators of the step: the largest change of a beam element's
   /// deformational rotation [rad] and stretch [relative], and the largest body vertex
-  /// displacement [µm]. `integrate` shortens h when they are too large.
+  /// displacement [µm] relative to the body's translation (its volume-weighted mean velocity · h).
+  /// `integrate` shortens h when they are too large.
   double beam_rotation_change_rad = 0.0;
   double beam_stretch_change = 0.0;
   double body_displacement_um = 0.0;
@@ -157,7 +158,8 @@ class CoupledSystem {
   /// Integrates over `duration_s` with internal steps of the nominal h (settings.step_s),
   /// shortened to end on the interval. Step-size control: a step is redone shorter when it
   /// changed a beam element's deformational rotation by more than 0.5 rad or its stretch by more
-  /// than 5%, or moved a body vertex by more than 5% of the body's equivalent radius — the
+  /// than 5%, or moved a body vertex by more than 5% of the body's equivalent radius relative to the
+  /// body's translation (which adds no linearization error) — the
   /// linearized implicit step is then far from the nonlinear one (a floppy filopodium swinging
   /// out in one step, a fast turn). The indicators are changes over the step, so they scale like
   /// h (while h is short against the motion; less once it relaxes within the step), and each

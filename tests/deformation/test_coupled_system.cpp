@@ -452,6 +452,41 @@ TEST(CoupledSystemStepControl, AGivenFirstStepAvoidsRedoingItAndIsReported) {
   EXPECT_EQ(relax(100.0).first_step_s, cold.first_step_s);  // clamped to the nominal h, then as cold
 }
 
+// The body indicator leaves out the body's translation, which adds no linearization error: a body
+// dragged 10 µm in 20 s (2.5 µm per 5 s step, 12× the 5 %-of-R_eq limit) keeps the nominal step,
+// while the same distance as a turn about its centre is still cut into shorter steps.
+TEST(CoupledSystemStepControl, ATranslationKeepsTheNominalStepAndATurnDoesNot) {
+  auto drag = [](bool turn) {
+    Scene s;
+    CouplingSettings cs;
+    cs.step_s = 5.0;
+    cs.damping = {0.1, 0.1};
+    CoupledSystem sys(*s.body, s.x, Eigen::VectorXd::Zero(s.x.size()), {}, cs);
+    const Handle hold = hold_everything(*s.body, s.x, 1e5);
+    const Eigen::Vector3d shift(10.0, 0.0, 0.0);
+    const IntegrationReport r = sys.integrate(
+        20.0,
+        [&](double fraction, const Eigen::VectorXd& x, Eigen::VectorXd& f, Handle& h) {
+          f.setZero(x.size());
+          // A turn by 10 µm / 4 µm (the box's half-width) about z moves its rim as far.
+          const Eigen::Matrix3d R = exp_map(fraction * 2.5 * Eigen::Vector3d::UnitZ());
+          for (std::size_t i = 0; i < h.vertices.size(); ++i)
+            h.targets[i] = turn ? Eigen::Vector3d(R * s.body->rest_vertices()[i]) : s.body->rest_vertices()[i] + fraction * shift;
+        },
+        hold);
+    if (!turn) {  // it arrives, trailing the targets by the medium's drag against the springs (0.05 µm)
+      const Eigen::VectorXd expected = s.x + shift.replicate(s.body->vertex_count(), 1);
+      EXPECT_LT((sys.body_positions() - expected).lpNorm<Eigen::Infinity>(), 0.01 * shift.norm());
+    }
+    return r;
+  };
+  const IntegrationReport moved = drag(false);
+  EXPECT_EQ(moved.steps, 4);
+  EXPECT_EQ(moved.rejected_steps, 0);
+  const IntegrationReport turned = drag(true);
+  EXPECT_GT(turned.steps + turned.rejected_steps, 4);
+}
+
 // per_run factorizes the rest-state matrix once and reads it back in later processes. Four
 // "frames" of 5 s that move the body 0.4 µm and turn it by 60° (through a handle on every vertex)
 // while a tip force bends a filopodium: the result stays within a small fraction of the motion
