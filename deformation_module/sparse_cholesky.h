@@ -16,8 +16,10 @@ class SparseCholesky {
   enum class Kind {
     /// Supernodal LLᵀ with CHOLMOD's fill-reducing ordering (the cell body).
     body,
-    /// Simplicial LDLᵀ in the given (natural) order: a beam tree numbered leaves-first
-    /// (children before parents) factorizes without fill.
+    /// A beam tree numbered leaves-first (children before parents), which factorizes without
+    /// fill in the given order: LLᵀ over its 6×6 node blocks when every block column has at most
+    /// one block below its diagonal (the parent's), ~3× faster than CHOLMOD on the presets' trees;
+    /// any other pattern by CHOLMOD's simplicial LDLᵀ in the given (natural) order.
     tree,
   };
   explicit SparseCholesky(Kind kind);

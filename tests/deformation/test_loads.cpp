@@ -7,6 +7,7 @@
 #include <Eigen/SparseCholesky>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <unistd.h>
 
@@ -153,19 +154,19 @@ TEST(Loads, HandleIsTheNearCentreVertices) {
   EXPECT_NEAR(handle_stiffness_pn_per_um(b), 10.0 * 5e4 * r_eq, 1e-6);
 }
 
-TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
-  // Base 9, chain 9-8-7-6-5 (tip 5), and at node 7 a side branch 7-4-3 (tip 3) plus at node 8
-  // a side branch 8-2-1-0: every parent has a higher index than its children.
+/// The implicit-Euler matrix of a small branched beam tree: base 9, chain 9-8-7-6-5 (tip 5), at
+/// node 7 a side branch 7-4-3 (tip 3) and at node 8 a side branch 8-2-1-0; every parent has a
+/// higher index than its children. `renumber` maps each node to its index in the matrix.
+Eigen::SparseMatrix<double> branched_tree_matrix(const std::function<int(int)>& renumber = [](int i) { return i; }) {
   BeamMaterial m;
-  std::vector<BeamElement> e = {{9, 8, 0.1, 0.5}, {8, 7, 0.1, 0.5}, {7, 6, 0.1, 0.5}, {6, 5, 0.1, 0.5},
-                                {7, 4, 0.1, 0.5}, {4, 3, 0.1, 0.5}, {8, 2, 0.1, 0.5}, {2, 1, 0.1, 0.5},
-                                {1, 0, 0.1, 0.5}};
+  const std::vector<std::pair<int, int>> links = {{9, 8}, {8, 7}, {7, 6}, {6, 5}, {7, 4}, {4, 3}, {8, 2}, {2, 1}, {1, 0}};
+  std::vector<BeamElement> e;
+  for (const auto& [a, b] : links) e.push_back({renumber(a), renumber(b), 0.1, 0.5});
   BeamTree tree(10, e, m);
   BeamState s;
-  for (int i = 0; i < 10; ++i) {
-    s.position.push_back(Eigen::Vector3d(0.5 * (9 - i), 0.1 * i, 0));
-    s.rotation.push_back(Eigen::Matrix3d::Identity());
-  }
+  s.position.resize(10);
+  s.rotation.assign(10, Eigen::Matrix3d::Identity());
+  for (int i = 0; i < 10; ++i) s.position[static_cast<std::size_t>(renumber(i))] = Eigen::Vector3d(0.5 * (9 - i), 0.1 * i, 0);
   LinearizedObject o;
   tree.forces_and_stiffness(s, o.g, o.K);
   o.mass = tree.lumped_mass();
@@ -174,13 +175,52 @@ TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
   Eigen::SparseMatrix<double> A;
   Eigen::VectorXd b;
   implicit_euler_system(o, Eigen::VectorXd::Zero(tree.dof()), 1.0, {0.1, 0.1}, &A, b);
+  return A;
+}
+
+TEST(SparseCholesky, ABeamTreeNumberedLeavesFirstFactorizesWithoutFill) {
+  const Eigen::SparseMatrix<double> A = branched_tree_matrix();
   SparseCholesky chol(SparseCholesky::Kind::tree);
   chol.factorize(A, "tree");
   const Eigen::SparseMatrix<double> lower = A.triangularView<Eigen::Lower>();
   EXPECT_EQ(chol.factor_nonzeros(), lower.nonZeros());
-  // And the solve is right.
-  const Eigen::VectorXd rhs = Eigen::VectorXd::LinSpaced(tree.dof(), -1, 1);
-  EXPECT_LT((A * chol.solve(rhs) - rhs).norm(), 1e-9 * rhs.norm());
+  // The solves are those of a dense factorization, one right-hand side or six.
+  const Eigen::MatrixXd dense = Eigen::MatrixXd(A);
+  const Eigen::VectorXd rhs = Eigen::VectorXd::LinSpaced(A.rows(), -1, 1);
+  const Eigen::VectorXd x = chol.solve(rhs);
+  constexpr double kRoundOffRelative = 1e-12;
+  EXPECT_LT((x - dense.llt().solve(rhs)).norm(), kRoundOffRelative * x.norm());
+  EXPECT_LT((A * x - rhs).norm(), kRoundOffRelative * rhs.norm() * dense.norm());
+  const Eigen::MatrixXd B = Eigen::MatrixXd::Random(A.rows(), 6);
+  const Eigen::MatrixXd X = chol.solve(B);
+  EXPECT_LT((X - dense.llt().solve(B)).norm(), kRoundOffRelative * X.norm());
+}
+
+TEST(SparseCholesky, ATreeNumberedRootFirstIsFactorizedWithFillAndSolvesTheSame) {
+  // Numbered root first, a node's column holds its children below the diagonal: not the block
+  // tree, so CHOLMOD factorizes it (with fill at the branch points).
+  const auto reversed = [](int i) { return 9 - i; };
+  const Eigen::SparseMatrix<double> A = branched_tree_matrix(reversed);
+  SparseCholesky chol(SparseCholesky::Kind::tree);
+  chol.factorize(A, "tree");
+  const Eigen::SparseMatrix<double> lower = A.triangularView<Eigen::Lower>();
+  EXPECT_GT(chol.factor_nonzeros(), lower.nonZeros());
+  const Eigen::VectorXd rhs = Eigen::VectorXd::LinSpaced(A.rows(), -1, 1);
+  const Eigen::VectorXd x = chol.solve(rhs);
+  EXPECT_LT((x - Eigen::MatrixXd(A).llt().solve(rhs)).norm(), 1e-12 * x.norm());
+}
+
+TEST(SparseCholesky, ATreeMatrixThatIsNotPositiveDefiniteIsANumericalErrorNamingIt) {
+  Eigen::SparseMatrix<double> A = branched_tree_matrix();
+  A.coeffRef(6 * 4 + 2, 6 * 4 + 2) = -1.0;  // node 4's z row
+  SparseCholesky chol(SparseCholesky::Kind::tree);
+  try {
+    chol.factorize(A, "filopodium 3");
+    FAIL() << "no error";
+  } catch (const filogen::Error& e) {
+    EXPECT_EQ(e.code(), filogen::ExitCode::numerical);
+    EXPECT_CONTAINS(std::string(e.what()), "filopodium 3: the implicit-Euler matrix is not positive definite");
+  }
 }
 
 /// The implicit-Euler matrix of a body at rest (h = 5 s, r_K = 0.1 s, r_M = 0.1 /s, a tiny mass
