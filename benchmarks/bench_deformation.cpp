@@ -608,7 +608,7 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
 
     std::vector<int> steps;
-    for (int step : {3, 6, 12, 20, 28})
+    for (int step : {3, 6, 9, 12, 15, 18, 20, 24, 28})
       if (step <= frames) steps.push_back(step);
     std::printf("\nThe preset setting over several steps, %s (h = %g s, %s): internal steps and the error after ΔT, "
                 "each step against its own reference\n",
