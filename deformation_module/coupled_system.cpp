@@ -616,14 +616,7 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // The body's indicator leaves out its translation (the volume-weighted mean velocity): a
   // translation changes neither its forces nor its tangent, so it adds no linearization error.
   // Its turn and its deformation stay in.
-  const auto& volume = body.lumped_volume_um3();
-  Eigen::Vector3d mean_v = Eigen::Vector3d::Zero();
-  double total_volume = 0.0;
-  for (int i = 0; i < body.vertex_count(); ++i) {
-    mean_v += volume[i] * s.v.segment<3>(3 * i);
-    total_volume += volume[i];
-  }
-  mean_v /= total_volume;
+  const Eigen::Vector3d mean_v = volume_centroid(body, s.v);
   for (int i = 0; i < body.vertex_count(); ++i)
     report.body_displacement_um = std::max(report.body_displacement_um, h * (s.v.segment<3>(3 * i) - mean_v).norm());
   s.x += h * s.v;
