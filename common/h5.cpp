@@ -15,16 +15,12 @@
 #include <mutex>
 #include <stdexcept>
 
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include "common/atomic_file.h"
 #include "common/deflate_rle.h"
 #include "common/error.h"
 #include "common/huge_pages.h"
 #include "common/h5_detail.h"
+#include "common/mapped_file.h"
 #include "common/parallel.h"
 #include "common/text.h"
 
@@ -605,19 +601,11 @@ std::optional<Mapped> map_values(hid_t ds) {
   if (name_length <= 0) return std::nullopt;
   std::string name(static_cast<std::size_t>(name_length), '\0');
   if (H5Fget_name(ds, name.data(), name.size() + 1) != name_length) return std::nullopt;
-  const int fd = ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return std::nullopt;
-  struct stat st {};
-  const auto page = static_cast<haddr_t>(::sysconf(_SC_PAGESIZE));
-  const haddr_t start = offset - offset % page, length = offset + bytes - start;
-  void* base = MAP_FAILED;
-  if (::fstat(fd, &st) == 0 && static_cast<haddr_t>(st.st_size) >= offset + bytes)
-    base = ::mmap(nullptr, length, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, static_cast<off_t>(start));
-  ::close(fd);
-  if (base == MAP_FAILED) return std::nullopt;
+  auto region = map_file_region(name, offset, bytes);
+  if (!region) return std::nullopt;
   Mapped m;
-  m.mapping = std::shared_ptr<const void>(base, [length](const void* p) { ::munmap(const_cast<void*>(p), length); });
-  m.data = static_cast<const unsigned char*>(base) + (offset - start);
+  m.mapping = std::move(region->mapping);
+  m.data = region->data;
   m.count = count;
   m.dtype = dtype_for<T>();
   return m;

@@ -3,10 +3,6 @@
 
 #include <Eigen/CholmodSupport>
 #include <Eigen/Cholesky>
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include <cstring>
 #include <filesystem>
@@ -17,6 +13,7 @@
 
 #include "common/atomic_file.h"
 #include "common/error.h"
+#include "common/mapped_file.h"
 
 // CHOLMOD's BLAS and OpenMP threads are set to one: on the matrices here (a few thousand DoF,
 // many solves per factorization) their spinning threads cost 3× more wall time on a 2-core
@@ -39,23 +36,6 @@ void single_threaded_dense_kernels() {
 }
 }  // namespace
 
-/// A read-only private mapping of the whole of `file`, its pages populated, unmapped when the last
-/// owner lets go (as common/h5.cpp maps datasets); null when the file cannot be opened or mapped.
-/// `bytes` gets its size.
-std::shared_ptr<const char> map_whole_file(const std::filesystem::path& file, std::size_t& bytes) {
-  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return nullptr;
-  struct stat st {};
-  void* base = MAP_FAILED;
-  if (::fstat(fd, &st) == 0 && st.st_size > 0)
-    base = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-  ::close(fd);
-  if (base == MAP_FAILED) return nullptr;
-  bytes = static_cast<std::size_t>(st.st_size);
-  return std::shared_ptr<const char>(static_cast<const char*>(base),
-                                     [length = bytes](const char* p) { ::munmap(const_cast<char*>(p), length); });
-}
-
 /// Eigen's CHOLMOD wrapper with access to its factor, to save and restore it.
 class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix<double>, Eigen::Lower> {
  public:
@@ -67,7 +47,7 @@ class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix
   /// Takes ownership of a complete numeric factor `L`, as if factorize() had made it. Its values
   /// L->x may point into `values` (a mapping of a saved factor, read only by the solves), which
   /// is then kept until release_values().
-  void adopt(cholmod_factor* L, std::shared_ptr<const char> values = nullptr) {
+  void adopt(cholmod_factor* L, std::shared_ptr<const void> values = nullptr) {
     release_values();
     if (m_cholmodFactor) cholmod_free_factor(&m_cholmodFactor, &cholmod());
     m_cholmodFactor = L;
@@ -87,7 +67,7 @@ class CholmodWithFactor : public Eigen::CholmodDecomposition<Eigen::SparseMatrix
   }
 
  private:
-  std::shared_ptr<const char> values_;
+  std::shared_ptr<const void> values_;
 };
 
 /// The block LLᵀ of a matrix of 6×6 blocks in which every block column has at most one block
@@ -283,10 +263,10 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   // cache and the solves read them there. Measured per phospho-defective frame (~35 ms): reading
   // them into the factor's own memory took 0.7-1.3 ms, mapping takes 0.4 ms (3.8 ms against
   // 0.4 ms without the malloc tunables of common/huge_pages.h, which every module sets).
-  std::size_t file_bytes = 0;
-  std::shared_ptr<const char> mapped = map_whole_file(file, file_bytes);
+  std::optional<MappedRegion> mapped = map_file_region(file);
   if (!mapped) return false;
-  const char* at = mapped.get();
+  const auto* at = reinterpret_cast<const char*>(mapped->data);
+  const std::size_t file_bytes = mapped->bytes;
   const std::size_t head_bytes = sizeof(kFactorMagic) + kFactorKeyBytes + kHeaderWords * sizeof(std::uint64_t);
   if (file_bytes < head_bytes || std::memcmp(at, kFactorMagic, sizeof(kFactorMagic)) != 0 ||
       std::memcmp(at + sizeof(kFactorMagic), key.data(), kFactorKeyBytes) != 0)
@@ -331,7 +311,7 @@ bool SparseCholesky::load(const std::filesystem::path& file, const std::string& 
   take(L->px, nsuper + 1);
   take(L->s, ssize);
   L->x = const_cast<char*>(at + values_at);  // read only: CHOLMOD's solves do not write L
-  s.solver.adopt(L, std::move(mapped));
+  s.solver.adopt(L, std::move(mapped->mapping));
   s.outer.clear();  // the pattern is not known: a later factorize() analyzes its matrix
   s.inner.clear();
   return true;
