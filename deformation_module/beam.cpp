@@ -300,27 +300,139 @@ void BeamTree::element_tangent(std::size_t k, const BeamState& s, ElementTangent
   // of Ke are exactly the negated x_b ones), so Ke = Eᵀ M E with E the orthonormal rows
   // ((x_b − x_a)/√2, θ_a, θ_b) and M its 9×9 block on (x_b, θ_a, θ_b), the x_b rows and columns
   // scaled by √2: Ke and M have the same non-zero eigenvalues, and the projection works on M
-  // (a 9×9 eigen-decomposition costs ~40 % of a 12×12 one). A Cholesky attempt first: it is
-  // far cheaper and succeeds whenever M is already positive definite; the rigid rotations
-  // make M only semi-definite, hence the shift by a tiny multiple of its trace.
+  // (project_element_tangent_to_absolute_eigenvalues).
   static constexpr int kFull[9] = {6, 7, 8, 3, 4, 5, 9, 10, 11};
   const double w[9] = {M_SQRT2, M_SQRT2, M_SQRT2, 1, 1, 1, 1, 1, 1};
   Eigen::Matrix<double, 9, 9> M;
   for (int r = 0; r < 9; ++r)
     for (int c = 0; c < 9; ++c) M(r, c) = w[r] * w[c] * Ke(kFull[r], kFull[c]);
-  const Eigen::Matrix<double, 9, 9> shifted = M + 1e-10 * M.trace() * Eigen::Matrix<double, 9, 9>::Identity();
-  if (Eigen::LLT<Eigen::Matrix<double, 9, 9>>(shifted).info() != Eigen::Success) {
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(M);
-    if (eig.eigenvalues().minCoeff() < 0.0) {
-      const Eigen::Matrix<double, 9, 9> scaled_vectors = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal();
-      M = scaled_vectors.lazyProduct(eig.eigenvectors().transpose());
-      // Ke(i, j) = e_i e_j M(ρ_i, ρ_j): DoF i is row ρ_i of E with the coefficient e_i.
-      static constexpr int kReduced[12] = {0, 1, 2, 3, 4, 5, 0, 1, 2, 6, 7, 8};
-      const double e[12] = {-M_SQRT1_2, -M_SQRT1_2, -M_SQRT1_2, 1, 1, 1, M_SQRT1_2, M_SQRT1_2, M_SQRT1_2, 1, 1, 1};
-      for (int i = 0; i < 12; ++i)
-        for (int j = 0; j < 12; ++j) Ke(i, j) = e[i] * e[j] * M(kReduced[i], kReduced[j]);
+  if (project_element_tangent_to_absolute_eigenvalues(M, frame.E, frame.l)) {
+    // Ke(i, j) = e_i e_j M(ρ_i, ρ_j): DoF i is row ρ_i of E with the coefficient e_i.
+    static constexpr int kReduced[12] = {0, 1, 2, 3, 4, 5, 0, 1, 2, 6, 7, 8};
+    const double e[12] = {-M_SQRT1_2, -M_SQRT1_2, -M_SQRT1_2, 1, 1, 1, M_SQRT1_2, M_SQRT1_2, M_SQRT1_2, 1, 1, 1};
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) Ke(i, j) = e[i] * e[j] * M(kReduced[i], kReduced[j]);
+  }
+}
+
+namespace {
+using Matrix9d = Eigen::Matrix<double, 9, 9>;
+
+/// L Lᵀ = S for the symmetric S (its lower triangle; L overwrites it), then X ← S⁻¹ X. False, and
+/// X undefined, when S is not positive definite. (Eigen's LLT takes ~3× longer at this size.)
+template <int N, int R>
+bool cholesky_solve_in_place(Eigen::Matrix<double, N, N>& L, Eigen::Matrix<double, N, R>& X) {
+  for (int j = 0; j < N; ++j) {
+    double d = L(j, j);
+    for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    if (!(d > 0.0)) return false;
+    L(j, j) = std::sqrt(d);
+    for (int i = j + 1; i < N; ++i) {
+      double v = L(i, j);
+      for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
+      L(i, j) = v / L(j, j);
     }
   }
+  for (int i = 0; i < N; ++i) {  // L Y = X
+    for (int k = 0; k < i; ++k) X.row(i) -= L(i, k) * X.row(k);
+    X.row(i) /= L(i, i);
+  }
+  for (int i = N - 1; i >= 0; --i) {  // Lᵀ X = Y
+    for (int k = i + 1; k < N; ++k) X.row(i) -= L(k, i) * X.row(k);
+    X.row(i) /= L(i, i);
+  }
+  return true;
+}
+
+/// The projection by a full eigen-decomposition (the fallback).
+bool project_by_full_eigendecomposition(Matrix9d& M, double threshold) {
+  Eigen::SelfAdjointEigenSolver<Matrix9d> eig(M);
+  if (!(eig.eigenvalues().minCoeff() < threshold)) return false;
+  const Matrix9d scaled_vectors = eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal();
+  M = scaled_vectors.lazyProduct(eig.eigenvectors().transpose());
+  return true;
+}
+}  // namespace
+
+bool project_element_tangent_to_absolute_eigenvalues(Matrix9d& M, const Eigen::Matrix3d& frame, double chord_um) {
+  using Matrix6d = Eigen::Matrix<double, 6, 6>;
+  using Matrix3x6d = Eigen::Matrix<double, 3, 6>;
+  using Matrix6x3d = Eigen::Matrix<double, 6, 3>;
+  const double trace = M.trace();
+  const double threshold = -kTangentDefinitenessTolerance * std::abs(trace);
+  // Q = [N, N⊥], orthonormal, in closed form from the frame (e1 along the chord c = l e1): N the
+  // rigid rotations y(ω) for ω = e1, e2, e3 (mutually orthogonal); N⊥ the vectors (u, p, p) with
+  // p = −c × u/(2√2) for u = e1, e2, e3 (orthogonal to every y(ω)) and (0, ω, −ω)/√2.
+  const Eigen::Vector3d e1 = frame.col(0), e2 = frame.col(1), e3 = frame.col(2);
+  const double l = chord_um, a = chord_um / (2.0 * M_SQRT2);
+  const double ny = 1.0 / std::sqrt(0.5 * l * l + 2.0), nu = 1.0 / std::sqrt(1.0 + 2.0 * a * a);
+  Matrix9d Q = Matrix9d::Zero();
+  auto column = [&Q](int k, double scale, const Eigen::Vector3d& x, const Eigen::Vector3d& ta,
+                     const Eigen::Vector3d& tb) {
+    Q.col(k) << scale * x, scale * ta, scale * tb;
+  };
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  column(0, M_SQRT1_2, zero, e1, e1);
+  column(1, ny, -M_SQRT1_2 * l * e3, e2, e2);
+  column(2, ny, M_SQRT1_2 * l * e2, e3, e3);
+  column(3, 1.0, e1, zero, zero);
+  column(4, nu, e2, -a * e3, -a * e3);
+  column(5, nu, e3, a * e2, a * e2);
+  column(6, M_SQRT1_2, zero, e1, -e1);
+  column(7, M_SQRT1_2, zero, e2, -e2);
+  column(8, M_SQRT1_2, zero, e3, -e3);
+  Matrix9d P = Q.transpose().lazyProduct(M.lazyProduct(Q));
+  P = (0.5 * (P + P.transpose())).eval();
+  const Eigen::Matrix3d A = P.topLeftCorner<3, 3>();
+  const Matrix3x6d B = P.topRightCorner<3, 6>();
+  const Matrix6d C = P.bottomRightCorner<6, 6>();
+  // T(λ) = A − B (C − λI)⁻¹ Bᵀ and its eigen-decomposition; Z = (C − λI)⁻¹ Bᵀ. `definite`:
+  // C − λI is positive definite. (Eigen's closed-form 3×3 decomposition made the Newton
+  // iterations below take longer to settle.)
+  Matrix6x3d Z;
+  auto reduced = [&](double lambda, bool& definite) {
+    Matrix6d L = C;
+    L.diagonal().array() -= lambda;
+    Z = B.transpose();
+    definite = cholesky_solve_in_place(L, Z);
+    const Eigen::Matrix3d T = A - B.lazyProduct(Z);
+    return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(0.5 * (T + T.transpose()));
+  };
+  bool definite = false;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> schur = reduced(0.0, definite);
+  if (!definite) return project_by_full_eigendecomposition(M, threshold);
+  if (!(schur.eigenvalues()(0) < threshold)) return false;  // λ_min(M) ≥ μ_min(A − B C⁻¹Bᵀ)
+  const Matrix6x3d Z0 = Z;
+  // Each negative eigenvalue by Newton's method on μ_j(T(λ)) − λ, dμ_j/dλ = −|Z y_j|², from
+  // λ = 0; converged when an iteration moves λ by this little (its rounding is ~1e-16 · tr M).
+  const double settled = 1e-14 * std::abs(trace);
+  constexpr int kMaxIterations = 8;
+  double lambdas[3];
+  Eigen::Matrix<double, 9, 1> vectors[3];
+  int found = 0;
+  for (int j = 0; j < 3 && schur.eigenvalues()(j) < 0.0; ++j) {
+    const Eigen::Vector3d y0 = schur.eigenvectors().col(j);
+    double lambda = schur.eigenvalues()(j) / (1.0 + (Z0 * y0).squaredNorm());
+    bool converged = false;
+    Eigen::Vector3d y;
+    for (int it = 0; it < kMaxIterations && !converged; ++it) {
+      const auto t = reduced(lambda, definite);
+      const double mu = t.eigenvalues()(j);
+      y = t.eigenvectors().col(j);
+      converged = std::abs(mu - lambda) <= settled;
+      lambda = converged ? mu : lambda + (mu - lambda) / (1.0 + (Z * y).squaredNorm());
+    }
+    if (!converged || !definite || !std::isfinite(lambda)) return project_by_full_eigendecomposition(M, threshold);
+    if (!(lambda < 0.0)) continue;
+    Eigen::Matrix<double, 9, 1> v;
+    v << y, -Z * y;
+    vectors[found] = (Q * v).normalized();
+    lambdas[found] = lambda;
+    ++found;
+  }
+  if (found == 0 || !(*std::min_element(lambdas, lambdas + found) < threshold)) return false;
+  for (int k = 0; k < found; ++k) M.noalias() -= (2.0 * lambdas[k]) * vectors[k] * vectors[k].transpose();
+  return true;
 }
 
 void BeamTree::assemble(const std::vector<ElementTangent>& tangents, Eigen::VectorXd& g,

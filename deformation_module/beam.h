@@ -76,6 +76,26 @@ void element_kinematics(const BeamElement& e, const BeamState& s, Eigen::Matrix<
 
 /// A tree of beam elements; elements may be in any order. The stiffness pattern is fixed at
 /// construction.
+/// The |λ| projection of an element's reduced tangent M (9×9, symmetric: the element stiffness on
+/// the coordinates (x_b − x_a)/√2, θ_a, θ_b left after removing its exact translation null space,
+/// see BeamTree::element_tangent): M becomes V|Λ|Vᵀ when its smallest eigenvalue is below
+/// −kTangentDefinitenessTolerance · tr M, and is left as it is otherwise. Returns whether it changed.
+///
+/// M's three rigid rotations y(ω) = (ω × c/√2, ω, ω), c = x_b − x_a the chord [µm], are exactly in
+/// the null space of its material part, so its negative eigenvalues (1–2 for nearly every element
+/// of a filopodium under the tip force, most below 1e-4 of the trace) come from the geometric
+/// part acting on them. In an orthonormal basis [N, N⊥] with N spanning the rigid rotations,
+/// M = [[A, B], [Bᵀ, C]] with C the positive definite rest; by Haynsworth's inertia theorem M has
+/// as many negative eigenvalues as A − B C⁻¹ Bᵀ, and each, λ < 0 < spec C, is a fixed point of
+/// λ = μ_j(A − B (C − λI)⁻¹ Bᵀ) (a 3×3 eigenvalue; the iteration contracts by ~‖B‖²/λ_min(C)²,
+/// 2–3 iterations), with eigenvector [y; −(C − λI)⁻¹ Bᵀ y]. M then gains 2|λ| v vᵀ for each.
+/// This takes ~1 µs against ~4 µs for the full 9×9 eigen-decomposition, which remains the
+/// fallback when C is not positive definite or the iteration does not settle.
+bool project_element_tangent_to_absolute_eigenvalues(Eigen::Matrix<double, 9, 9>& M, const Eigen::Matrix3d& frame,
+                                                     double chord_um);
+/// Relative to tr M: eigenvalues above −this · tr M are left as they are (rounding).
+inline constexpr double kTangentDefinitenessTolerance = 1e-10;
+
 class BeamTree {
  public:
   BeamTree() = default;

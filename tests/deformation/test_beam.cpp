@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <Eigen/SparseCholesky>
 #include <cmath>
 #include <random>
@@ -303,6 +304,59 @@ TEST(Beam, ElementTangentIsTheProjectedExactHessian) {
       EXPECT_LT((t.K - projected).norm(), kHessianTolerance * projected.norm()) << "element " << k;
     }
   EXPECT_GT(indefinite, 0);  // the case the projection is for was exercised
+}
+
+TEST(Beam, TangentProjectionMatchesTheFullEigenDecomposition) {
+  // project_element_tangent_to_absolute_eigenvalues (the rigid rotations' Schur complement and
+  // Newton on its 3×3 eigenvalues) against V|Λ|Vᵀ from a full 9×9 decomposition, on element-like
+  // matrices: a material part with stiffnesses spread over 1e-3…1e3 whose null space is exactly
+  // the element's rigid rotations, plus a symmetric geometric part from 1e-8 (tiny negative
+  // eigenvalues, as for most filopodium elements) up to 1e2 (C indefinite: the full
+  // decomposition itself), in random frames and chord lengths.
+  constexpr double kProjectionTolerance = 1e-12;  // relative, Frobenius
+  using Matrix9d = Eigen::Matrix<double, 9, 9>;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int negative_counts[10] = {};
+  int unchanged = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const Eigen::Matrix3d E = exp_map(Eigen::Vector3d(3 * u(rng), 3 * u(rng), 3 * u(rng)));
+    const double l = 0.05 + 2.0 * (u(rng) + 1.0);
+    // Rigid rotations y(ω) = (ω × c/√2, ω, ω), c = l e1, and an orthonormal complement of them.
+    Eigen::Matrix<double, 9, 3> Y;
+    Y.topRows<3>() = -M_SQRT1_2 * l * hat(E.col(0));
+    Y.middleRows<3>(3).setIdentity();
+    Y.bottomRows<3>().setIdentity();
+    const Matrix9d Q = Eigen::HouseholderQR<Eigen::Matrix<double, 9, 3>>(Y).householderQ();
+    Eigen::Matrix<double, 6, 6> D = Eigen::Matrix<double, 6, 6>::Zero();
+    for (int i = 0; i < 6; ++i) D(i, i) = std::pow(10.0, 3.0 * u(rng));
+    const Eigen::Matrix<double, 9, 6> Nc = Q.rightCols<6>();
+    Matrix9d G;
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j <= i; ++j) G(i, j) = G(j, i) = u(rng);
+    const double scale = std::pow(10.0, -8.0 + 10.0 * (trial % 20) / 19.0);
+    const Matrix9d M = Nc * D * Nc.transpose() + scale * G;
+    Eigen::SelfAdjointEigenSolver<Matrix9d> eig(M);
+    const bool indefinite = eig.eigenvalues().minCoeff() < -kTangentDefinitenessTolerance * M.trace();
+    const Matrix9d expected =
+        indefinite ? Matrix9d(eig.eigenvectors() * eig.eigenvalues().cwiseAbs().asDiagonal() * eig.eigenvectors().transpose())
+                   : M;
+    int negatives = 0;
+    for (int i = 0; i < 9; ++i) negatives += eig.eigenvalues()(i) < 0.0;
+    ++negative_counts[negatives];
+    Matrix9d projected = M;
+    const bool changed = project_element_tangent_to_absolute_eigenvalues(projected, E, l);
+    EXPECT_EQ(changed, indefinite) << "trial " << trial;
+    EXPECT_LT((projected - expected).norm(), kProjectionTolerance * M.norm()) << "trial " << trial << ", scale " << scale;
+    if (!changed) {
+      ++unchanged;
+      EXPECT_EQ(projected, M);
+    }
+  }
+  EXPECT_GT(negative_counts[1], 0);
+  EXPECT_GT(negative_counts[2], 0);
+  EXPECT_GT(negative_counts[4] + negative_counts[5] + negative_counts[6], 0);  // beyond the rigid rotations
+  EXPECT_GT(unchanged, 0);
 }
 
 TEST(Beam, ResultsAreTheSameInSIAndInMicronPiconewtonUnits) {
