@@ -347,21 +347,17 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   Impl::BodyFactor& factor = s.factor;
   const bool may_reuse_rest_factor =
       s.settings.body_factorization == BodyFactorization::per_run && (!factor.factorized || factor.rest_state);
-  Eigen::VectorXd Kv, K_diagonal;
+  Eigen::VectorXd Kv;
   bool assembled = false;
   auto assemble = [&] {
     body.internal_forces_and_stiffness(s.x, lo.g, lo.K);
     add_handle_springs(handle, s.x, lo);
     Kv = lo.K * s.v;
-    K_diagonal = lo.K.diagonal();
     assembled = true;
   };
   if (may_reuse_rest_factor) {
-    body.internal_forces_and_stiffness_product(s.x, s.v, lo.g, Kv, K_diagonal);
-    add_handle_springs(handle, s.x, lo.g, [&](int dof, double k) {
-      Kv(dof) += k * s.v(dof);
-      K_diagonal(dof) += k;
-    });
+    body.internal_forces_and_stiffness_product(s.x, s.v, lo.g, Kv);
+    add_handle_springs(handle, s.x, lo.g, [&](int dof, double k) { Kv(dof) += k * s.v(dof); });
   } else {
     assemble();
   }
@@ -372,6 +368,11 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
   // water: ≈ 1e-9 of them); otherwise, or without reuse, the matrix is factorized again.
   const double rK = s.settings.damping.stiffness_s, rM = s.settings.damping.mass_per_s;
   auto stiffness_weight = [&](double step) { return step * rK + step * step; };
+  // The stiffness side of the comparison is a lower bound of K's diagonal at any rotation of the
+  // tetrahedra (TetBody::stiffness_diagonal_lower_bound) plus the handle springs, the same for the
+  // rest state's factor and the current matrix.
+  Eigen::VectorXd K_diagonal = body.stiffness_diagonal_lower_bound();
+  for (const int vtx : handle.vertices) K_diagonal.segment<3>(3 * vtx).array() += handle.stiffness_pn_per_um;
   auto scalable = [&](double step) {
     double worst = 0.0;
     for (Eigen::Index i = 0; i < lo.mass.size(); ++i)

@@ -164,6 +164,8 @@ struct TetBody::Impl {
     std::vector<std::int64_t> node_off_ptr;
     std::vector<StorageIndex> node_offsets;
   };
+  mutable std::once_flag diagonal_bound_once;
+  mutable Eigen::VectorXd diagonal_bound;  ///< stiffness_diagonal_lower_bound()
   mutable std::once_flag boundary_once;
   mutable std::vector<std::array<std::int32_t, 3>> boundary;
   mutable std::once_flag pattern_once;
@@ -266,10 +268,9 @@ struct TetBody::Impl {
     scatter_forces(H, g);
   }
 
-  /// Tet t's terms of K·v and of diag K at its rotation R_τ (no nodal term): for each of its
-  /// vertices a, (K_τ v)_a in kv[a] and the diagonal of block (a, a) in diagonal[a].
-  void stiffness_product_terms(std::int32_t t, const Polar& pol, const Eigen::VectorXd& v, std::array<Vector3d, 4>& kv,
-                               std::array<Vector3d, 4>& diagonal) const {
+  /// Tet t's terms of K·v at its rotation R_τ (no nodal term): for each of its vertices a,
+  /// (K_τ v)_a in kv[a].
+  void stiffness_product_terms(std::int32_t t, const Polar& pol, const Eigen::VectorXd& v, std::array<Vector3d, 4>& kv) const {
     const auto& vt = tets[t];
     std::array<Vector3d, 4> mr;
     Matrix3d G = Matrix3d::Zero();
@@ -279,11 +280,7 @@ struct TetBody::Impl {
     }
     const double V = rest_volume[t];
     const Matrix3d S = V * (mu * (G + G.transpose()) + lambda * G.trace() * Matrix3d::Identity());
-    for (int a = 0; a < 4; ++a) {
-      kv[a] = S * mr[a];
-      // block(a, a)(r, r) = V [μ |m_a|² + (μ + c) m_a[r]²]
-      diagonal[a] = V * (mu * mr[a].squaredNorm() * Vector3d::Ones() + (mu + lambda) * mr[a].cwiseAbs2());
-    }
+    for (int a = 0; a < 4; ++a) kv[a] = S * mr[a];
   }
 
   void assemble(const std::vector<Polar>& pol, Eigen::SparseMatrix<double>& K) const {
@@ -573,43 +570,57 @@ void TetBody::internal_forces_and_stiffness(const Eigen::VectorXd& x, Eigen::Vec
 }
 
 void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, const Eigen::VectorXd& v,
-                                                    Eigen::VectorXd& g, Eigen::VectorXd& Kv,
-                                                    Eigen::VectorXd& diagonal) const {
+                                                    Eigen::VectorXd& g, Eigen::VectorXd& Kv) const {
   const Impl& I = *impl_;
   I.check_x(x);
   I.check_x(v);
-  std::vector<Matrix3d> Fs;
-  std::vector<Polar> pol;
   if (I.nodal) {  // the nodal-pressure term couples two rings of vertices: assembled
+    std::vector<Matrix3d> Fs;
+    std::vector<Polar> pol;
     I.decompose_all(x, Fs, pol);
     I.forces(Fs, pol, g);
     Eigen::SparseMatrix<double> K;
     I.assemble(pol, K);
     Kv = K * v;
-    diagonal = K.diagonal();
     return;
   }
-  // Each tet's terms on all threads with its decomposition, then added up in tet order.
+  // Each tet's terms on all threads, four at a time from its block's start with their
+  // decompositions (as decompose_all groups them: the same values), then added up in tet order.
   std::vector<Matrix3d> H(I.tets.size());
-  std::vector<std::array<Vector3d, 4>> kv(I.tets.size()), diag(I.tets.size());
+  std::vector<std::array<Vector3d, 4>> kv(I.tets.size());
   const std::vector<double> no_nodal_theta;
-  I.decompose_all(x, Fs, pol, [&](std::int32_t first, std::int32_t last) {
-    for (std::int32_t t = first; t < last; ++t) {
-      H[t] = I.force_columns(t, Fs[t], pol[t], no_nodal_theta);
-      I.stiffness_product_terms(t, pol[t], v, kv[t], diag[t]);
+  I.for_tet_blocks([&](std::int32_t first, std::int32_t last) {
+    Matrix3d F[4];
+    Polar p[4];
+    for (std::int32_t t = first; t < last; t += 4) {
+      const int lanes = std::min<std::int32_t>(4, last - t);
+      for (int l = 0; l < lanes; ++l) F[l] = I.deformation_gradient(x, t + l);
+      if (lanes == 4) polar_decompositions<4>(F, p);
+      else
+        for (int l = 0; l < lanes; ++l) p[l] = polar_decomposition(F[l]);
+      for (int l = 0; l < lanes; ++l) {
+        H[t + l] = I.force_columns(t + l, F[l], p[l], no_nodal_theta);
+        I.stiffness_product_terms(t + l, p[l], v, kv[t + l]);
+      }
     }
   });
   I.scatter_forces(H, g);
-  const Eigen::Index n3 = 3 * static_cast<Eigen::Index>(I.rest.size());
-  Kv.setZero(n3);
-  diagonal.setZero(n3);
+  Kv.setZero(3 * static_cast<Eigen::Index>(I.rest.size()));
   for (std::int32_t t = 0; t < I.m(); ++t) {
     const auto& vt = I.tets[t];
-    for (int a = 0; a < 4; ++a) {
-      Kv.segment<3>(3 * vt[a]) += kv[t][a];
-      diagonal.segment<3>(3 * vt[a]) += diag[t][a];
-    }
+    for (int a = 0; a < 4; ++a) Kv.segment<3>(3 * vt[a]) += kv[t][a];
   }
+}
+
+const Eigen::VectorXd& TetBody::stiffness_diagonal_lower_bound() const {
+  const Impl& I = *impl_;
+  std::call_once(I.diagonal_bound_once, [&I] {
+    I.diagonal_bound.setZero(3 * static_cast<Eigen::Index>(I.rest.size()));
+    for (std::int32_t t = 0; t < I.m(); ++t)
+      for (int a = 0; a < 4; ++a)
+        I.diagonal_bound.segment<3>(3 * I.tets[t][a]).array() += I.rest_volume[t] * I.mu * I.grad_n[t][a].squaredNorm();
+  });
+  return I.diagonal_bound;
 }
 
 Eigen::Matrix3d TetBody::rotation(const Eigen::VectorXd& x, std::int32_t t) const {

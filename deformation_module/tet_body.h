@@ -108,13 +108,17 @@ class TetBody {
   /// as `internal_forces` and `stiffness`, cheaper than calling both).
   void internal_forces_and_stiffness(const Eigen::VectorXd& x, Eigen::VectorXd& g,
                                      Eigen::SparseMatrix<double>& K) const;
-  /// g, the product K·v and the diagonal of K at x without assembling K (the same values as
+  /// g and the product K·v at x without assembling K (the same values as
   /// `internal_forces_and_stiffness` followed by K·v, up to round-off): per tetrahedron, with
   /// m_a = R_τ ∇N_a and G = Σ_b v_b m_bᵀ, (K v)_a = V_τ [μ (G + Gᵀ) m_a + c tr(G) m_a] (c = λ;
   /// −2μ/3 plus the nodal-pressure term with average_nodal_pressure, which is assembled). What
   /// an internal step needs when it reuses a factorization: ~5x cheaper than the assembly.
   void internal_forces_and_stiffness_product(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& g,
-                                             Eigen::VectorXd& Kv, Eigen::VectorXd& diagonal) const;
+                                             Eigen::VectorXd& Kv) const;
+  /// A lower bound of every diagonal entry of K at any positions (3n): K's diagonal block of
+  /// vertex a in tetrahedron τ is V_τ [μ |m_a|² I + (μ + c) m_a m_aᵀ] with m_a = R_τ ∇N_a and
+  /// μ + c > 0, whose smallest eigenvalue V_τ μ |∇N_a|² no rotation changes; the blocks add up.
+  const Eigen::VectorXd& stiffness_diagonal_lower_bound() const;
   /// Rest volume V_τ of tetrahedron t [µm³] (> 0).
   double rest_volume(std::int32_t t) const;
   const BodyMaterial& material() const;

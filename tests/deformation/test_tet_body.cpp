@@ -244,8 +244,9 @@ TEST_P(TetBodyMaterials, StiffnessMatchesFiniteDifferencesOfForces) {
   EXPECT_LT(strained, kFdStiffnessStrainedRel);
 }
 
-// The matrix-free product (what a step reusing a factorization uses) equals the assembled K·v,
-// K's diagonal and g, for a rotated and strained body.
+// The matrix-free product (what a step reusing a factorization uses) equals the assembled K·v
+// and g, for a rotated and strained body; K's diagonal stays above its rotation-free lower bound,
+// which it meets for a single tetrahedron's vertex in some directions.
 TEST_P(TetBodyMaterials, MatrixFreeProductEqualsTheAssembledStiffness) {
   const BodyMaterial m = material(0.4, GetParam());
   const TetBody body = box_body(3, m);
@@ -253,14 +254,19 @@ TEST_P(TetBodyMaterials, MatrixFreeProductEqualsTheAssembledStiffness) {
   const VectorXd x = affine(body, random_rotation(rng) * (Matrix3d::Identity() + 0.05 * random_matrix(rng)), Vector3d(1, 2, 3));
   const VectorXd v = random_vector(rng, 3 * body.vertex_count());
   Eigen::SparseMatrix<double> K;
-  VectorXd g, g_free, Kv, diagonal;
+  VectorXd g, g_free, Kv;
   body.internal_forces_and_stiffness(x, g, K);
-  body.internal_forces_and_stiffness_product(x, v, g_free, Kv, diagonal);
+  body.internal_forces_and_stiffness_product(x, v, g_free, Kv);
   constexpr double kRoundOffRel = 1e-12;
-  const VectorXd Kv_assembled = K * v, diagonal_assembled = K.diagonal();
+  const VectorXd Kv_assembled = K * v;
   EXPECT_LT((Kv - Kv_assembled).norm(), kRoundOffRel * Kv_assembled.norm());
-  EXPECT_LT((diagonal - diagonal_assembled).norm(), kRoundOffRel * diagonal_assembled.norm());
   EXPECT_EQ(g_free, g);
+  const VectorXd& bound = body.stiffness_diagonal_lower_bound();
+  for (const VectorXd& positions : {x, body.rest_positions()}) {
+    body.stiffness(positions, K);
+    for (Eigen::Index i = 0; i < K.rows(); ++i) EXPECT_GE(K.coeff(i, i), bound(i) * (1 - kRoundOffRel)) << "DoF " << i;
+  }
+  EXPECT_GT(bound.minCoeff(), 0.0);
 }
 
 // The pattern is fixed, both triangles are stored, K is symmetric PSD with the 6 rigid modes in
