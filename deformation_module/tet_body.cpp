@@ -52,7 +52,7 @@ Polar polar_svd(const Matrix3d& F) {
 #pragma GCC diagnostic pop
 
 /// Cofactor matrix: X⁻ᵀ = cof(X) / det X.
-Matrix3d cofactor(const Matrix3d& X) {
+[[gnu::always_inline]] inline Matrix3d cofactor(const Matrix3d& X) {
   Matrix3d C;
   C.col(0) = X.col(1).cross(X.col(2));
   C.col(1) = X.col(2).cross(X.col(0));
