@@ -584,14 +584,22 @@ void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, co
     Kv = K * v;
     return;
   }
-  // Each tet's terms on all threads, four at a time from its block's start with their
-  // decompositions (as decompose_all groups them: the same values), then added up in tet order.
-  std::vector<Matrix3d> H(I.tets.size());
-  std::vector<std::array<Vector3d, 4>> kv(I.tets.size());
+  // Each block of tets (for_tet_blocks) adds its tets' terms, in tet order, into sums of its own,
+  // four tets at a time with their decompositions; the blocks' sums are then added in block
+  // order. The sums depend on the fixed block size only, not on the threads; no per-tet terms are
+  // stored (they were ~2 MB written and read again per call).
+  const Eigen::Index n3 = 3 * static_cast<Eigen::Index>(I.rest.size());
+  const std::int32_t blocks = (I.m() + Impl::kBlock - 1) / Impl::kBlock;
+  std::vector<Eigen::VectorXd> g_block(static_cast<std::size_t>(blocks)), Kv_block(static_cast<std::size_t>(blocks));
   const std::vector<double> no_nodal_theta;
   I.for_tet_blocks([&](std::int32_t first, std::int32_t last) {
+    Eigen::VectorXd& gb = g_block[static_cast<std::size_t>(first / Impl::kBlock)];
+    Eigen::VectorXd& kvb = Kv_block[static_cast<std::size_t>(first / Impl::kBlock)];
+    gb.setZero(n3);
+    kvb.setZero(n3);
     Matrix3d F[4];
     Polar p[4];
+    std::array<Vector3d, 4> kv;
     for (std::int32_t t = first; t < last; t += 4) {
       const int lanes = std::min<std::int32_t>(4, last - t);
       for (int l = 0; l < lanes; ++l) F[l] = I.deformation_gradient(x, t + l);
@@ -599,16 +607,20 @@ void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, co
       else
         for (int l = 0; l < lanes; ++l) p[l] = polar_decomposition(F[l]);
       for (int l = 0; l < lanes; ++l) {
-        H[t + l] = I.force_columns(t + l, F[l], p[l], no_nodal_theta);
-        I.stiffness_product_terms(t + l, p[l], v, kv[t + l]);
+        const auto& vt = I.tets[t + l];
+        const Matrix3d H = I.force_columns(t + l, F[l], p[l], no_nodal_theta);
+        gb.segment<3>(3 * vt[0]) -= H.col(0) + H.col(1) + H.col(2);
+        for (int i = 0; i < 3; ++i) gb.segment<3>(3 * vt[i + 1]) += H.col(i);
+        I.stiffness_product_terms(t + l, p[l], v, kv);
+        for (int a = 0; a < 4; ++a) kvb.segment<3>(3 * vt[a]) += kv[a];
       }
     }
   });
-  I.scatter_forces(H, g);
-  Kv.setZero(3 * static_cast<Eigen::Index>(I.rest.size()));
-  for (std::int32_t t = 0; t < I.m(); ++t) {
-    const auto& vt = I.tets[t];
-    for (int a = 0; a < 4; ++a) Kv.segment<3>(3 * vt[a]) += kv[t][a];
+  g.setZero(n3);
+  Kv.setZero(n3);
+  for (std::int32_t b = 0; b < blocks; ++b) {
+    g += g_block[static_cast<std::size_t>(b)];
+    Kv += Kv_block[static_cast<std::size_t>(b)];
   }
 }
 
