@@ -30,9 +30,13 @@ std::filesystem::path temporary_path(const std::filesystem::path& final_path) {
 
 void fsync_file(const std::filesystem::path& file) { fsync_path(file, O_RDONLY); }
 
-void commit_file(const std::filesystem::path& tmp, const std::filesystem::path& final_path) {
+void rename_file(const std::filesystem::path& tmp, const std::filesystem::path& final_path) {
   if (::rename(tmp.c_str(), final_path.c_str()) != 0)
     throw IoError(fmt::format("cannot rename '{}' to '{}': {}", tmp.string(), final_path.string(), errno_text()));
+}
+
+void commit_file(const std::filesystem::path& tmp, const std::filesystem::path& final_path) {
+  rename_file(tmp, final_path);
   const auto dir = final_path.has_parent_path() ? final_path.parent_path() : std::filesystem::path(".");
   fsync_path(dir, O_RDONLY | O_DIRECTORY);
 }

@@ -871,7 +871,10 @@ void Writer::commit() {
     if (item == 0) validate();
     else fsync_file(impl_->tmp_path);
   });
-  commit_file(impl_->tmp_path, impl_->final_path);
+  // Renamed without syncing the folder (0.3–0.5 ms a file here): the rename is atomic, and a
+  // crash that undoes it leaves the output missing, which the supervisor's manifest (synced,
+  // with the output's SHA-256) notices on `filogen resume`, which runs the module again.
+  rename_file(impl_->tmp_path, impl_->final_path);
   impl_->committed = true;
 }
 
