@@ -345,6 +345,11 @@ StepProblem load_step_problem(const Params& p, const h5::Reader& geometry, const
   problem.settings = step_settings(p);
   if (!init && previous_file->has("/integration/first_step_s"))
     problem.settings.first_step_s = previous_file->read<double>("/integration/first_step_s").data.at(0);
+  else if (!init && p.deformation.rayleigh_stiffness_s > 0.0)
+    // No earlier step to go by (step 1): the loads jump at the start of the step and the
+    // stiffness-damped filopodia and body relax to them within r_K, so the first internal step
+    // is tried at r_K/4 (from the nominal h it was redone 4 times on both presets).
+    problem.settings.first_step_s = std::min(problem.settings.coupling.step_s, 0.25 * p.deformation.rayleigh_stiffness_s);
   if (!init) {
     const Trajectory trajectory(p.motion, seed, p.run.delta_t_s, static_cast<double>(step) * p.run.delta_t_s);
     StepLoads& loads = problem.loads;

@@ -33,7 +33,7 @@ struct StepSettings {
   std::int64_t internal_steps = 1;  ///< ΔT / h rounded up, h shortened to divide ΔT
   CouplingSettings coupling;
   /// The first internal step to try [s] (0: the nominal h): the previous step's first accepted
-  /// one (deformation.h5 /integration/first_step_s) when that file has it.
+  /// one (deformation.h5 /integration/first_step_s) when that file has it, else (step 1) r_K/4.
   double first_step_s = 0.0;
 };
 StepSettings step_settings(const Params& p);
