@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <future>
 
 #include "common/build_id.h"
 #include "common/atomic_file.h"
@@ -122,12 +123,35 @@ struct CoupledSystem::Impl {
   std::optional<std::filesystem::path> rest_compliance_file(const MappedBase& base, std::string& key) const;
   /// Reads them into C (3n × 6); false when the file is absent, damaged or of another key.
   bool load_rest_compliance(const MappedBase& base, Eigen::MatrixXd& C) const;
-  /// Writes them; the error when the file cannot be written ("" when written or not cached).
-  std::string save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const;
+  /// Writes them (write_cache_file; nothing without a cache key).
+  void save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C);
   /// per_run: makes `factor` the rest-state factor, read from the cache folder when it holds the
   /// one of this exact matrix, else factorized (and saved there).
   void use_rest_factor(const Handle& handle);
   BodyFactor factor;
+  /// Cache files (the rest-state factor, compliance columns) being written on threads of their
+  /// own: their fsyncs are waiting, ~11 ms in the presets' first step, which the internal steps
+  /// now overlap. Joined by the destructor; a failure is a warning (the cache only saves time).
+  std::vector<std::future<std::string>> cache_writes;
+  void write_cache_file(std::filesystem::path file, std::string bytes, std::string what) {
+    cache_writes.push_back(std::async(std::launch::async, [file = std::move(file), bytes = std::move(bytes),
+                                                           what = std::move(what)]() -> std::string {
+      try {
+        std::filesystem::create_directories(file.parent_path());
+        write_file_atomically(file, bytes);
+        return {};
+      } catch (const std::exception& e) {
+        return fmt::format("{} is not cached: {}", what, e.what());
+      }
+    }));
+  }
+  ~Impl() {
+    std::size_t failed = 0;
+    std::string first_error;
+    for (auto& w : cache_writes)
+      if (std::string error = w.get(); !error.empty() && failed++ == 0) first_error = std::move(error);
+    if (failed > 0) log::warn("{} of {} cache files were not written: {}", failed, cache_writes.size(), first_error);
+  }
   int analyses = 0, factorizations = 0;
   std::vector<SparseCholesky> tree_solvers;
   std::vector<Eigen::VectorXd> tree_mass, tree_drag;
@@ -209,14 +233,7 @@ void CoupledSystem::Impl::use_rest_factor(const Handle& handle) {
     factor.solver.factorize(A, "cell body (rest state)");
     ++factorizations;
     ++times.factorizations;
-    if (file) {
-      try {
-        std::filesystem::create_directories(file->parent_path());
-        factor.solver.save(*file, key);
-      } catch (const std::exception& e) {
-        log::warn("the body's rest-state factor is not cached: {}", e.what());
-      }
-    }
+    if (file) write_cache_file(*file, factor.solver.saved_bytes(key), "the body's rest-state factor");
   }
   analyses = factor.solver.analyses();
   factor.factorized = true;
@@ -254,19 +271,14 @@ bool CoupledSystem::Impl::load_rest_compliance(const MappedBase& base, Eigen::Ma
          in.read(reinterpret_cast<char*>(C.data()), bytes) && in.peek() == std::char_traits<char>::eof();
 }
 
-std::string CoupledSystem::Impl::save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) const {
+void CoupledSystem::Impl::save_rest_compliance(const MappedBase& base, const Eigen::MatrixXd& C) {
   std::string key;
   const auto file = rest_compliance_file(base, key);
-  if (!file) return {};
+  if (!file) return;
   std::string out(kComplianceMagic, sizeof(kComplianceMagic));
   out += key;
   out.append(reinterpret_cast<const char*>(C.data()), sizeof(double) * static_cast<std::size_t>(C.size()));
-  try {
-    write_file_atomically(*file, out);
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return {};
+  write_cache_file(*file, std::move(out), fmt::format("the rest-state compliance of the base in tetrahedron {}", base.tetrahedron));
 }
 
 CoupledSystem::~CoupledSystem() = default;
@@ -560,15 +572,8 @@ CouplingReport CoupledSystem::step(const Eigen::VectorXd& body_force, const Hand
         for (std::size_t j = 0; j < solve.size(); ++j)
           factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * solve[j])) = C.middleCols<6>(static_cast<Eigen::Index>(6 * j));
       }
-      std::size_t unsaved = 0;
-      std::string first_error;
-      for (std::size_t k : to_save) {
-        const std::string error =
-            s.save_rest_compliance(s.filopodia[k].base, factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
-        if (!error.empty() && unsaved++ == 0) first_error = error;
-      }
-      if (unsaved > 0)
-        log::warn("the rest-state compliance of {} of {} bases is not cached: {}", unsaved, to_save.size(), first_error);
+      for (std::size_t k : to_save)
+        s.save_rest_compliance(s.filopodia[k].base, factor.C.middleCols<6>(static_cast<Eigen::Index>(6 * k)));
       // With H_cᵀ sparse (12 non-zero rows per column): as a dense 6m × 3n × 6m product (28 M
       // flops for 14 filopodia on the 4k-DoF body) it was most of the coupling time.
       const Eigen::SparseMatrix<double> HcT_sparse = factor.HcT.sparseView();

@@ -240,6 +240,10 @@ void append_array(std::string& out, const void* data, std::size_t count) {
 }  // namespace
 
 void SparseCholesky::save(const std::filesystem::path& file, const std::string& key) const {
+  write_file_atomically(file, saved_bytes(key));
+}
+
+std::string SparseCholesky::saved_bytes(const std::string& key) const {
   const cholmod_factor* L = impl_->solver.factor();
   if (impl_->kind != Kind::body || !L || !L->is_super || L->xtype != CHOLMOD_REAL || L->itype != CHOLMOD_INT ||
       key.size() != kFactorKeyBytes)
@@ -258,7 +262,7 @@ void SparseCholesky::save(const std::filesystem::path& file, const std::string& 
   append_array<int>(out, L->s, L->ssize);
   out.resize(aligned_to_double(out.size()), '\0');
   append_array<double>(out, L->x, L->xsize);
-  write_file_atomically(file, out);
+  return out;
 }
 
 bool SparseCholesky::load(const std::filesystem::path& file, const std::string& key, Eigen::Index rows) {

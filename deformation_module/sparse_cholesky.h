@@ -34,9 +34,11 @@ class SparseCholesky {
   Eigen::VectorXd solve(const Eigen::VectorXd& b) const;
   Eigen::MatrixXd solve(const Eigen::MatrixXd& B) const;
 
-  /// Writes the numeric factor (body kind: CHOLMOD's supernodal LLᵀ) to `file` atomically, tagged
-  /// with `key`, so that another process can load() it instead of factorizing the same matrix.
-  /// Throws IoError; std::logic_error before factorize() or for the tree kind.
+  /// The numeric factor (body kind: CHOLMOD's supernodal LLᵀ) as the bytes of a file tagged with
+  /// `key`, which another process can load() instead of factorizing the same matrix (write them
+  /// with write_file_atomically). Throws std::logic_error before factorize() or for the tree kind.
+  std::string saved_bytes(const std::string& key) const;
+  /// write_file_atomically(file, saved_bytes(key)). Throws IoError, std::logic_error.
   void save(const std::filesystem::path& file, const std::string& key) const;
   /// Reads a factor save() wrote for `key` as the factorization of a `rows` × `rows` matrix;
   /// false, and nothing changed, when the file is absent, damaged, or of another key or size.
