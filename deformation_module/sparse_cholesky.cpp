@@ -179,12 +179,7 @@ SparseCholesky::SparseCholesky(Kind kind) : impl_(std::make_unique<Impl>()) {
     c.method[0].ordering = CHOLMOD_NATURAL;
     c.postorder = 0;
   } else {
-    // METIS's nested dissection: on the presets' bodies (3.9k DoFs) 4 % less fill than AMD
-    // (CHOLMOD's default choice) and a factorization taking half as long (analysis 10 + 30 ms
-    // against 4 + 55 ms), the solves as fast.
     impl_->solver.setMode(Eigen::CholmodSupernodalLLt);
-    c.nmethods = 1;
-    c.method[0].ordering = CHOLMOD_METIS;
   }
 }
 SparseCholesky::~SparseCholesky() = default;

@@ -14,7 +14,7 @@ namespace filogen::deformation {
 class SparseCholesky {
  public:
   enum class Kind {
-    /// Supernodal LLᵀ in METIS's nested-dissection order (the cell body).
+    /// Supernodal LLᵀ with CHOLMOD's fill-reducing ordering (the cell body).
     body,
     /// A beam tree numbered leaves-first (children before parents), which factorizes without
     /// fill in the given order: LLᵀ over its 6×6 node blocks when every block column has at most
