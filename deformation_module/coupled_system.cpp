@@ -10,6 +10,9 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <memory>
+#include <set>
+#include <system_error>
 
 #include "common/build_id.h"
 #include "common/atomic_file.h"
@@ -132,10 +135,12 @@ struct CoupledSystem::Impl {
   /// Cache files (the rest-state factor, compliance columns) being written on threads of their
   /// own: their fsyncs are waiting, ~11 ms in the presets' first step, which the internal steps
   /// now overlap. Joined by the destructor; a failure is a warning (the cache only saves time).
+  /// (Each file once: two bases at the same mapped point share theirs.)
   std::vector<std::future<std::string>> cache_writes;
+  std::set<std::filesystem::path> cache_files_written;
   void write_cache_file(std::filesystem::path file, std::string bytes, std::string what) {
-    cache_writes.push_back(std::async(std::launch::async, [file = std::move(file), bytes = std::move(bytes),
-                                                           what = std::move(what)]() -> std::string {
+    if (!cache_files_written.insert(file).second) return;
+    auto write = [file = std::move(file), bytes = std::move(bytes), what = std::move(what)]() -> std::string {
       try {
         std::filesystem::create_directories(file.parent_path());
         write_file_atomically(file, bytes);
@@ -143,7 +148,15 @@ struct CoupledSystem::Impl {
       } catch (const std::exception& e) {
         return fmt::format("{} is not cached: {}", what, e.what());
       }
-    }));
+    };
+    const auto job = std::make_shared<decltype(write)>(std::move(write));
+    try {
+      cache_writes.push_back(std::async(std::launch::async, [job] { return (*job)(); }));
+    } catch (const std::system_error&) {  // no thread to be had: written here
+      std::promise<std::string> done;
+      done.set_value((*job)());
+      cache_writes.push_back(done.get_future());
+    }
   }
   ~Impl() {
     std::size_t failed = 0;
