@@ -211,11 +211,16 @@ struct TetBody::Impl {
     pol.resize(tets.size());
     for_tet_blocks([&](std::int32_t first, std::int32_t last) {
       for (std::int32_t t = first; t < last; ++t) Fs[t] = deformation_gradient(x, t);
-      std::int32_t t = first;
-      for (; t + 4 <= last; t += 4) polar_decompositions<4>(&Fs[t], &pol[t]);
-      for (; t < last; ++t) pol[t] = polar_decomposition(Fs[t]);
+      for (std::int32_t t = first; t < last; t += 4) decompose_group(&Fs[t], &pol[t], std::min<std::int32_t>(4, last - t));
       then(first, last);
     });
+  }
+  /// The polar decompositions of `lanes` (≤ 4) consecutive tets: four at once, fewer one by one.
+  /// Every loop over tets groups them from its block's start, so a tet gets the same bits in all.
+  static void decompose_group(const Matrix3d* F, Polar* p, int lanes) {
+    if (lanes == 4) polar_decompositions<4>(F, p);
+    else
+      for (int l = 0; l < lanes; ++l) p[l] = polar_decomposition(F[l]);
   }
   void decompose_all(const Eigen::VectorXd& x, std::vector<Matrix3d>& Fs, std::vector<Polar>& pol) const {
     decompose_all(x, Fs, pol, [](std::int32_t, std::int32_t) {});
@@ -249,14 +254,16 @@ struct TetBody::Impl {
     const Matrix3d P = 2 * mu * (F - R) + c * R;
     return rest_volume[t] * P * dm_inv[t].transpose();
   }
+  /// Tet t's force columns H added into g: column i on vertex i + 1, minus their sum on vertex 0.
+  void add_force_columns(std::int32_t t, const Matrix3d& H, Eigen::VectorXd& g) const {
+    const auto& v = tets[t];
+    g.segment<3>(3 * v[0]) -= H.col(0) + H.col(1) + H.col(2);
+    for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H.col(i);
+  }
   /// g = Σ_τ of the tets' force columns, added in tet order (the same sums on any thread count).
   void scatter_forces(const std::vector<Matrix3d>& H, Eigen::VectorXd& g) const {
     g.setZero(3 * static_cast<Eigen::Index>(rest.size()));
-    for (std::int32_t t = 0; t < m(); ++t) {
-      const auto& v = tets[t];
-      g.segment<3>(3 * v[0]) -= H[t].col(0) + H[t].col(1) + H[t].col(2);
-      for (int i = 0; i < 3; ++i) g.segment<3>(3 * v[i + 1]) += H[t].col(i);
-    }
+    for (std::int32_t t = 0; t < m(); ++t) add_force_columns(t, H[t], g);
   }
   void forces(const std::vector<Matrix3d>& Fs, const std::vector<Polar>& pol, Eigen::VectorXd& g) const {
     std::vector<double> th;
@@ -585,7 +592,7 @@ void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, co
     return;
   }
   // Each block of tets (for_tet_blocks) adds its tets' terms, in tet order, into sums of its own,
-  // four tets at a time with their decompositions; the blocks' sums are then added in block
+  // four tets at a time with their decompositions (decompose_group); the blocks' sums are then added in block
   // order. The sums depend on the fixed block size only, not on the threads; no per-tet terms are
   // stored (they were ~2 MB written and read again per call).
   const Eigen::Index n3 = 3 * static_cast<Eigen::Index>(I.rest.size());
@@ -603,16 +610,11 @@ void TetBody::internal_forces_and_stiffness_product(const Eigen::VectorXd& x, co
     for (std::int32_t t = first; t < last; t += 4) {
       const int lanes = std::min<std::int32_t>(4, last - t);
       for (int l = 0; l < lanes; ++l) F[l] = I.deformation_gradient(x, t + l);
-      if (lanes == 4) polar_decompositions<4>(F, p);
-      else
-        for (int l = 0; l < lanes; ++l) p[l] = polar_decomposition(F[l]);
+      Impl::decompose_group(F, p, lanes);
       for (int l = 0; l < lanes; ++l) {
-        const auto& vt = I.tets[t + l];
-        const Matrix3d H = I.force_columns(t + l, F[l], p[l], no_nodal_theta);
-        gb.segment<3>(3 * vt[0]) -= H.col(0) + H.col(1) + H.col(2);
-        for (int i = 0; i < 3; ++i) gb.segment<3>(3 * vt[i + 1]) += H.col(i);
+        I.add_force_columns(t + l, I.force_columns(t + l, F[l], p[l], no_nodal_theta), gb);
         I.stiffness_product_terms(t + l, p[l], v, kv);
-        for (int a = 0; a < 4; ++a) kvb.segment<3>(3 * vt[a]) += kv[a];
+        for (int a = 0; a < 4; ++a) kvb.segment<3>(3 * I.tets[t + l][a]) += kv[a];
       }
     }
   });
