@@ -11,7 +11,6 @@
 #include <utility>
 #include <vector>
 
-#include "common/atomic_file.h"
 #include "common/error.h"
 #include "common/mapped_file.h"
 
@@ -234,15 +233,11 @@ void append_array(std::string& out, const void* data, std::size_t count) {
 }
 }  // namespace
 
-void SparseCholesky::save(const std::filesystem::path& file, const std::string& key) const {
-  write_file_atomically(file, saved_bytes(key));
-}
-
 std::string SparseCholesky::saved_bytes(const std::string& key) const {
   const cholmod_factor* L = impl_->solver.factor();
   if (impl_->kind != Kind::body || !L || !L->is_super || L->xtype != CHOLMOD_REAL || L->itype != CHOLMOD_INT ||
       key.size() != kFactorKeyBytes)
-    throw std::logic_error("SparseCholesky::save: no supernodal real factor to save, or a key that is not 64 hex digits");
+    throw std::logic_error("SparseCholesky::saved_bytes: no supernodal real factor to save, or a key that is not 64 hex digits");
   std::string out(kFactorMagic, sizeof(kFactorMagic));
   out += key;
   const std::uint64_t header[] = {L->n, L->minor, L->nsuper, L->ssize, L->xsize, L->maxcsize, L->maxesize,

@@ -38,9 +38,7 @@ class SparseCholesky {
   /// `key`, which another process can load() instead of factorizing the same matrix (write them
   /// with write_file_atomically). Throws std::logic_error before factorize() or for the tree kind.
   std::string saved_bytes(const std::string& key) const;
-  /// write_file_atomically(file, saved_bytes(key)). Throws IoError, std::logic_error.
-  void save(const std::filesystem::path& file, const std::string& key) const;
-  /// Reads a factor save() wrote for `key` as the factorization of a `rows` × `rows` matrix;
+  /// Reads a factor file of saved_bytes() for `key` as the factorization of a `rows` × `rows` matrix;
   /// false, and nothing changed, when the file is absent, damaged, or of another key or size.
   /// The solves are then bit-identical to those after factorize() in the process that saved it;
   /// a later factorize() analyzes its matrix afresh.

@@ -15,6 +15,7 @@
 #include "deformation_module/beam.h"
 #include "deformation_module/implicit_euler.h"
 #include "deformation_module/loads.h"
+#include "common/atomic_file.h"
 #include "deformation_module/sparse_cholesky.h"
 #include "tests/deformation/tet_fixtures.h"
 #include "tests/support/expect.h"
@@ -265,7 +266,7 @@ TEST(SparseCholesky, ASavedBodyFactorLoadsBackAndSolvesBitForBit) {
   made.factorize(A, "body");
   const fs::path file = fs::temp_directory_path() / ("filogen-factor-" + std::to_string(getpid()) + ".bin");
   const std::string key(64, 'a'), other(64, 'b');
-  made.save(file, key);
+  filogen::write_file_atomically(file, made.saved_bytes(key));
   const Eigen::VectorXd x = Eigen::VectorXd::LinSpaced(A.rows(), -1, 1);
   Eigen::MatrixXd X(A.rows(), 3);
   X << x, x.reverse(), Eigen::VectorXd::Ones(A.rows());
